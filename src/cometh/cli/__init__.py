@@ -1,0 +1,1 @@
+"""The ``cometh`` command line (one module per command family)."""

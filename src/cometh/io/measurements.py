@@ -1,0 +1,134 @@
+"""``measurements.jsonl``: one line per device message (see docs/formats.md).
+
+Line schema::
+
+    {"device": str, "timestamp": float, "layout": str,
+     "detections": [{"keypoints": [[x, y, z] | null, ...], "confidence": [float, ...]}]}
+
+World frame, z up, metres, seconds. ``confidence`` is optional; an empty
+``detections`` list means the device saw nobody.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cometh.errors import LayoutError
+from cometh.io._jsonl import (
+    Ctx,
+    JsonlWriter,
+    OnError,
+    as_list,
+    as_points,
+    as_float,
+    as_str,
+    as_unit_floats,
+    get,
+    iter_jsonl,
+    points_to_json,
+)
+from cometh.layouts import get_layout
+
+__all__ = [
+    "Detection",
+    "Message",
+    "MeasurementWriter",
+    "parse_message",
+    "read_measurements",
+    "write_measurements",
+]
+
+
+@dataclass
+class Detection:
+    """One skeleton seen by a device.
+
+    Attributes:
+        keypoints_m: (K, 3) world positions in metres; NaN rows are missing keypoints.
+        confidence: (K,) scores in [0, 1], or ``None`` when the device sends none.
+    """
+
+    keypoints_m: NDArray[np.float64]
+    confidence: NDArray[np.float64] | None = None
+
+    def to_obj(self) -> dict[str, Any]:
+        obj: dict[str, Any] = {"keypoints": points_to_json(self.keypoints_m)}
+        if self.confidence is not None:
+            obj["confidence"] = [float(c) for c in self.confidence]
+        return obj
+
+
+@dataclass
+class Message:
+    """One device message: every skeleton a device saw at one capture time.
+
+    Attributes:
+        device: device id, as in ``rig.json``.
+        timestamp: capture time in seconds (the device's clock).
+        layout: keypoint layout name of every detection.
+        detections: the skeletons; empty when the device saw nobody.
+    """
+
+    device: str
+    timestamp: float
+    layout: str
+    detections: list[Detection] = field(default_factory=list)
+
+    def to_obj(self) -> dict[str, Any]:
+        return {
+            "device": self.device,
+            "timestamp": float(self.timestamp),
+            "layout": self.layout,
+            "detections": [d.to_obj() for d in self.detections],
+        }
+
+
+def parse_message(obj: Any, ctx: Ctx | None = None) -> Message:
+    """Validate one decoded line and build a :class:`Message`.
+
+    Raises:
+        FormatError: naming the source, line and field of the first problem.
+    """
+    ctx = ctx or Ctx("<message>", None)
+    device = as_str(get(obj, "device", ctx), ctx, "device")
+    timestamp = as_float(get(obj, "timestamp", ctx), ctx, "timestamp")
+    layout_name = as_str(get(obj, "layout", ctx), ctx, "layout")
+    try:
+        layout = get_layout(layout_name)
+    except LayoutError as exc:
+        raise ctx.error("layout", str(exc)) from None
+    dets = []
+    for j, d in enumerate(as_list(get(obj, "detections", ctx), ctx, "detections")):
+        f = f"detections[{j}]"
+        kp = as_points(get(d, "keypoints", ctx, f + "."), len(layout), ctx, f + ".keypoints")
+        conf_raw = get(d, "confidence", ctx, f + ".", required=False)
+        conf = None
+        if conf_raw is not None:
+            conf = as_unit_floats(conf_raw, len(layout), ctx, f + ".confidence")
+        dets.append(Detection(kp, conf))
+    return Message(device, timestamp, layout.name, dets)
+
+
+def read_measurements(path: str | Path | IO[str], on_error: OnError = "raise") -> Iterator[Message]:
+    """Stream the messages of a ``measurements.jsonl`` file, in file (arrival) order."""
+    return iter_jsonl(path, parse_message, on_error)
+
+
+class MeasurementWriter(JsonlWriter):
+    """Streaming writer of ``measurements.jsonl``: ``with MeasurementWriter(p) as w: w.write(m)``."""
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__(path, Message.to_obj)
+
+
+def write_measurements(path: str | Path, messages: Iterable[Message]) -> None:
+    """Write messages to ``path`` in the given order."""
+    with MeasurementWriter(path) as w:
+        for m in messages:
+            w.write(m)

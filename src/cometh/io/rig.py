@@ -1,0 +1,196 @@
+"""``rig.json``: the camera rig (see docs/formats.md).
+
+Schema::
+
+    {"frame": {"up": "z", "units": "m"},
+     "devices": [{"id": str, "position": [x, y, z], "rotation": 3x3 camera-to-world,
+                  "rate_hz": float,
+                  "intrinsics": {"fx", "fy", "cx", "cy", "width", "height"},
+                  "max_range_m": float}]}
+
+``intrinsics`` and ``max_range_m`` are optional. The camera frame is the optical frame
+of OpenCV (x right, y down, z forward along the optical axis); ``rotation`` is
+``R_world_camera`` (columns are the camera axes in world coordinates) and ``position``
+is the camera centre in the world: ``p_world = R_world_camera @ p_camera + position``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cometh.errors import FormatError, choices
+from cometh.io._jsonl import Ctx, as_float, as_list, as_str, get, loads_strict
+
+__all__ = ["Device", "Intrinsics", "Rig", "load_rig", "parse_rig", "save_rig"]
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels; ``width`` x ``height`` is the image size."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def to_obj(self) -> dict[str, Any]:
+        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
+                "width": self.width, "height": self.height}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Device:
+    """One edge device (an RGB-D camera with its pose estimator).
+
+    Attributes:
+        id: unique device id, as in ``measurements.jsonl``.
+        position_m: (3,) camera centre in the world frame, metres.
+        R_world_camera: (3, 3) rotation from the camera optical frame to the world.
+        rate_hz: nominal message rate.
+        intrinsics: pinhole intrinsics, or ``None``.
+        max_range_m: reliable depth range, or ``None`` for no limit.
+    """
+
+    id: str
+    position_m: NDArray[np.float64]
+    R_world_camera: NDArray[np.float64]
+    rate_hz: float
+    intrinsics: Intrinsics | None = None
+    max_range_m: float | None = None
+
+    @property
+    def T_world_camera(self) -> NDArray[np.float64]:
+        """(4, 4) homogeneous transform from the camera frame to the world frame."""
+        T = np.eye(4)
+        T[:3, :3] = self.R_world_camera
+        T[:3, 3] = self.position_m
+        return T
+
+    def to_camera(self, p_world: NDArray[np.floating]) -> NDArray[np.float64]:
+        """World points (..., 3) into the camera frame: ``R^T (p - c)``."""
+        return (np.asarray(p_world, dtype=float) - self.position_m) @ self.R_world_camera
+
+    def to_obj(self) -> dict[str, Any]:
+        obj: dict[str, Any] = {
+            "id": self.id,
+            "position": [float(c) for c in self.position_m],
+            "rotation": [[float(c) for c in row] for row in self.R_world_camera],
+            "rate_hz": float(self.rate_hz),
+        }
+        if self.intrinsics is not None:
+            obj["intrinsics"] = self.intrinsics.to_obj()
+        if self.max_range_m is not None:
+            obj["max_range_m"] = float(self.max_range_m)
+        return obj
+
+
+@dataclass(frozen=True)
+class Rig:
+    """The devices of one installation, world frame z up, metres."""
+
+    devices: tuple[Device, ...] = field(default_factory=tuple)
+
+    def ids(self) -> list[str]:
+        return [d.id for d in self.devices]
+
+    def device(self, device_id: str) -> Device:
+        """The device with id ``device_id``; raises :class:`KeyError` listing valid ids."""
+        for d in self.devices:
+            if d.id == device_id:
+                return d
+        raise KeyError(f"unknown device {device_id!r}; rig devices: {choices(self.ids())}")
+
+    def get(self, device_id: str) -> Device | None:
+        return next((d for d in self.devices if d.id == device_id), None)
+
+    def to_obj(self) -> dict[str, Any]:
+        return {"frame": {"up": "z", "units": "m"}, "devices": [d.to_obj() for d in self.devices]}
+
+
+def _matrix3(v: Any, ctx: Ctx, f: str) -> NDArray[np.float64]:
+    rows = as_list(v, ctx, f)
+    if len(rows) != 3:
+        raise ctx.error(f, f"expected 3 rows, got {len(rows)}")
+    m = np.zeros((3, 3))
+    for i, row in enumerate(rows):
+        r = as_list(row, ctx, f"{f}[{i}]")
+        if len(r) != 3:
+            raise ctx.error(f"{f}[{i}]", f"expected 3 columns, got {len(r)}")
+        m[i] = [as_float(c, ctx, f"{f}[{i}][{k}]") for k, c in enumerate(r)]
+    if not np.allclose(m @ m.T, np.eye(3), atol=1e-5) or np.linalg.det(m) < 0:
+        raise ctx.error(f, "not a rotation matrix (must be orthonormal with determinant +1)")
+    return m
+
+
+def _positive(v: Any, ctx: Ctx, f: str) -> float:
+    x = as_float(v, ctx, f)
+    if x <= 0:
+        raise ctx.error(f, f"must be positive, got {x}")
+    return x
+
+
+def _device(d: Any, ctx: Ctx, f: str) -> Device:
+    did = as_str(get(d, "id", ctx, f + "."), ctx, f + ".id")
+    pos = as_list(get(d, "position", ctx, f + "."), ctx, f + ".position")
+    if len(pos) != 3:
+        raise ctx.error(f + ".position", f"expected [x, y, z], got {len(pos)} values")
+    position = np.array([as_float(c, ctx, f"{f}.position[{i}]") for i, c in enumerate(pos)])
+    rot = _matrix3(get(d, "rotation", ctx, f + "."), ctx, f + ".rotation")
+    rate = _positive(get(d, "rate_hz", ctx, f + "."), ctx, f + ".rate_hz")
+    intr = None
+    raw = get(d, "intrinsics", ctx, f + ".", required=False)
+    if raw is not None:
+        vals = {k: _positive(get(raw, k, ctx, f + ".intrinsics."), ctx, f"{f}.intrinsics.{k}")
+                for k in ("fx", "fy", "cx", "cy", "width", "height")}  # fmt: skip
+        intr = Intrinsics(vals["fx"], vals["fy"], vals["cx"], vals["cy"],
+                          int(vals["width"]), int(vals["height"]))  # fmt: skip
+    rng = get(d, "max_range_m", ctx, f + ".", required=False)
+    max_range = None if rng is None else _positive(rng, ctx, f + ".max_range_m")
+    return Device(did, position, rot, rate, intr, max_range)
+
+
+def parse_rig(obj: Any, source: str = "<rig>") -> Rig:
+    """Validate a decoded ``rig.json`` document.
+
+    Raises:
+        FormatError: naming the source and field of the first problem.
+    """
+    ctx = Ctx(source, None)
+    frame = get(obj, "frame", ctx, required=False)
+    if frame is not None:
+        up, units = get(frame, "up", ctx, "frame."), get(frame, "units", ctx, "frame.")
+        if up != "z":
+            raise ctx.error("frame.up", f"unsupported up axis {up!r}; valid: 'z'")
+        if units != "m":
+            raise ctx.error("frame.units", f"unsupported units {units!r}; valid: 'm'")
+    devices = []
+    for i, d in enumerate(as_list(get(obj, "devices", ctx), ctx, "devices")):
+        devices.append(_device(d, ctx, f"devices[{i}]"))
+    ids = [d.id for d in devices]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        raise ctx.error("devices", f"duplicate device ids: {', '.join(dup)}")
+    return Rig(tuple(devices))
+
+
+def load_rig(path: str | Path) -> Rig:
+    """Read and validate a ``rig.json`` file."""
+    text = Path(path).read_text(encoding="utf-8")
+    try:
+        obj = loads_strict(text)
+    except ValueError as exc:
+        raise FormatError(f"invalid JSON: {exc}", source=str(path)) from None
+    return parse_rig(obj, str(path))
+
+
+def save_rig(path: str | Path, rig: Rig) -> None:
+    """Write ``rig`` as ``rig.json`` (indented, stable key order)."""
+    Path(path).write_text(json.dumps(rig.to_obj(), indent=2, allow_nan=False) + "\n")

@@ -12,6 +12,7 @@ from collections.abc import Iterable
 __all__ = [
     "CometError",
     "ConfigError",
+    "EvaluationError",
     "FormatError",
     "LayoutError",
     "ModelError",
@@ -35,6 +36,11 @@ class ModelError(CometError):
 
 class ConfigError(CometError):
     """An invalid configuration value."""
+
+
+class EvaluationError(CometError, ValueError):
+    """Inputs to the evaluation that cannot be scored: inconsistent shapes or ids,
+    duplicate timestamps, an unknown metric, a non-positive zero distance."""
 
 
 class FormatError(CometError, ValueError):

@@ -164,9 +164,7 @@ def get_layout(layout: str | Layout) -> Layout:
     try:
         return LAYOUTS[layout]
     except (KeyError, TypeError):
-        raise LayoutError(
-            f"unknown layout {layout!r}; valid layouts: {choices(LAYOUTS)}"
-        ) from None
+        raise LayoutError(f"unknown layout {layout!r}; valid layouts: {choices(LAYOUTS)}") from None
 
 
 def conversion_indices(src: str | Layout, dst: str | Layout) -> NDArray[np.intp]:

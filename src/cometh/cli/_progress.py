@@ -10,7 +10,9 @@ from typing import TypeVar
 T = TypeVar("T")
 
 
-def progress(items: Iterable[T], total: int | None, label: str, *, enabled: bool = True) -> Iterator[T]:
+def progress(
+    items: Iterable[T], total: int | None, label: str, *, enabled: bool = True
+) -> Iterator[T]:
     """Yield ``items``, drawing ``label [####    ] k/total`` on stderr at most 10 times a second."""
     show = enabled and sys.stderr.isatty()
     start = last = time.monotonic()

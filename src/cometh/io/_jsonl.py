@@ -129,7 +129,9 @@ def iter_jsonl(
         yield from _iter(path, getattr(path, "name", "<stream>"), parse, on_error)
 
 
-def _iter(fh: IO[str], source: str, parse: Callable[[Any, Ctx], T], on_error: OnError) -> Iterator[T]:
+def _iter(
+    fh: IO[str], source: str, parse: Callable[[Any, Ctx], T], on_error: OnError
+) -> Iterator[T]:
     for lineno, text in enumerate(fh, start=1):
         if not text.strip():
             continue
@@ -154,7 +156,7 @@ class JsonlWriter:
     """
 
     def __init__(self, path: str | Path, to_obj: Callable[[Any], dict[str, Any]]) -> None:
-        self._fh: IO[str] = open(path, "w", encoding="utf-8")  # noqa: SIM115
+        self._fh: IO[str] = open(path, "w", encoding="utf-8")
         self._to_obj = to_obj
 
     def write(self, record: Any) -> None:

@@ -24,9 +24,9 @@ from cometh.io._jsonl import (
     Ctx,
     JsonlWriter,
     OnError,
+    as_float,
     as_list,
     as_points,
-    as_float,
     as_str,
     as_unit_floats,
     get,
@@ -37,8 +37,8 @@ from cometh.layouts import get_layout
 
 __all__ = [
     "Detection",
-    "Message",
     "MeasurementWriter",
+    "Message",
     "parse_message",
     "read_measurements",
     "write_measurements",
@@ -121,7 +121,7 @@ def read_measurements(path: str | Path | IO[str], on_error: OnError = "raise") -
 
 
 class MeasurementWriter(JsonlWriter):
-    """Streaming writer of ``measurements.jsonl``: ``with MeasurementWriter(p) as w: w.write(m)``."""
+    """Streaming writer of ``measurements.jsonl`` (``with MeasurementWriter(p) as w: ...``)."""
 
     def __init__(self, path: str | Path) -> None:
         super().__init__(path, Message.to_obj)

@@ -118,9 +118,7 @@ def parse_frame(obj: Any, ctx: Ctx | None = None) -> Frame:
         if raw is not None:
             if not isinstance(raw, dict):
                 raise ctx.error(f + ".joint_angles", "expected an object of DOF name -> rad")
-            angles = {
-                str(k): as_float(v, ctx, f"{f}.joint_angles.{k}") for k, v in raw.items()
-            }
+            angles = {str(k): as_float(v, ctx, f"{f}.joint_angles.{k}") for k, v in raw.items()}
         height = None
         if b.get("height") is not None:
             height = as_float(b["height"], ctx, f + ".height")

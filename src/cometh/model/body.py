@@ -1,0 +1,296 @@
+"""The body model: our 49-DOF biomechanical skeleton built into Pinocchio.
+
+A :class:`BodyModel` holds one person's Pinocchio model (its own copy, so each person
+can be scaled independently) and the work data for kinematics.
+
+Coordinates: ``q`` (nq = 50) is Pinocchio's configuration — pelvis position (m) and
+orientation quaternion (x, y, z, w), then the 43 joint angles (rad); velocities and
+displacements ``dq`` (nv = 49) live in the tangent space — pelvis linear and angular
+velocity in the pelvis frame, then the joint rates — and ``integrate(q, dq)`` is
+Pinocchio's ``q ⊕ dq``. Point Jacobians satisfy ``x(q ⊕ ε dq) = x(q) + ε J dq + O(ε²)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from cometh.errors import ModelError
+from cometh.layouts import Layout, get_layout
+from cometh.model.definition import ModelDefinition, load_definition
+from cometh.model.urdf import landmark_link, to_urdf
+
+__all__ = ["ROOT_DOFS", "BodyModel", "Kinematics", "LandmarkSet", "fk_many"]
+
+# [p]x = [[0, -z, y], [z, 0, -x], [-y, x, 0]] as (flat index, source coordinate, sign).
+_SKEW_AT = np.array([1, 2, 3, 5, 6, 7])
+_SKEW_FROM = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+ROOT_DOFS = ("root_tx", "root_ty", "root_tz", "root_rx", "root_ry", "root_rz")
+"""Names of the six tangent coordinates of the free-flyer pelvis (local frame)."""
+
+
+@dataclass(frozen=True)
+class LandmarkSet:
+    """A prepared selection of landmarks (cheap to reuse in a loop)."""
+
+    names: tuple[str, ...]
+    frames: tuple[int, ...]  # Pinocchio frame id of each landmark
+    parent_joints: NDArray[np.intp]  # (n,) Pinocchio joint id of each landmark's segment
+    support: NDArray[np.bool_]  # (n, nv) tangent coordinates that move each landmark
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Forward kinematics of a landmark set.
+
+    Attributes:
+        positions_m: (n, 3) world positions.
+        jacobians: (n, 3, nv) point Jacobians d x / d dq (m per tangent unit), or
+            ``None`` when not requested.
+    """
+
+    positions_m: NDArray[np.float64]
+    jacobians: NDArray[np.float64] | None = None
+
+
+class BodyModel:
+    """One person's scalable body model.
+
+    Args:
+        height_m: stature in metres (uniform scale of the whole model).
+        definition: a parsed model file; default the packaged ``cometh49``.
+    """
+
+    def __init__(self, height_m: float = 1.75, definition: ModelDefinition | None = None) -> None:
+        self.definition = definition or load_definition()
+        d = self.definition
+        if not np.isfinite(height_m) or height_m <= 0:
+            raise ModelError(f"height must be a positive number of metres, got {height_m}")
+        self.model = pin.buildModelFromXML(to_urdf(d, 1.0), pin.JointModelFreeFlyer())
+        self.data = self.model.createData()
+        m = self.model
+        self.nq, self.nv = int(m.nq), int(m.nv)
+        # Tangent-order DOF names and limits.
+        names = list(ROOT_DOFS) + [""] * (self.nv - 6)
+        for j in range(2, m.njoints):
+            names[m.idx_vs[j]] = m.names[j]
+        self.dof_names: tuple[str, ...] = tuple(names)
+        self.joint_dof_names: tuple[str, ...] = tuple(names[6:])
+        self._dof_index = {n: i for i, n in enumerate(names)}
+        dofs = {x.name: x for x in d.dofs}
+        lo, hi = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
+        vlo, vhi = np.zeros(self.nv), np.zeros(self.nv)
+        vlo[:3], vhi[:3] = -d.root_velocity_linear_mps, d.root_velocity_linear_mps
+        vlo[3:6], vhi[3:6] = -d.root_velocity_angular_radps, d.root_velocity_angular_radps
+        for i, n in enumerate(names[6:], start=6):
+            x = dofs[n]
+            lo[i], hi[i] = x.lower_rad, x.upper_rad
+            vlo[i], vhi[i] = x.velocity_lower_radps, x.velocity_upper_radps
+        self.lower_rad, self.upper_rad = lo, hi
+        self.velocity_lower, self.velocity_upper = vlo, vhi
+        # Landmarks: parent joint and unit-stature offset; scaling bookkeeping.
+        self._lm_index = {lm.name: i for i, lm in enumerate(d.landmarks)}
+        self._lm_joint = np.array(
+            [m.frames[m.getFrameId(landmark_link(lm.name))].parentJoint for lm in d.landmarks],
+            dtype=np.intp,
+        )
+        self._lm_unit = np.array([lm.offset for lm in d.landmarks], dtype=float)
+        self._lm_frames = [
+            [m.getFrameId(landmark_link(lm.name)), m.getFrameId(landmark_link(lm.name) + "_joint")]
+            for lm in d.landmarks
+        ]
+        self._lm_seg = [lm.segment for lm in d.landmarks]
+        self._seg_joint = {s.name: m.getJointId(s.dofs[0]) for s in d.segments if s.dofs}
+        self._seg_parent = {s.name: s.parent for s in d.segments}
+        self._seg_unit = {s.name: np.asarray(s.origin, dtype=float) for s in d.segments}
+        self._support = np.zeros((m.njoints, self.nv), dtype=bool)
+        for j in range(1, m.njoints):
+            for a in m.supports[j]:
+                if a > 0:
+                    self._support[j, m.idx_vs[a] : m.idx_vs[a] + m.nvs[a]] = True
+        self._scales = {s.name: 1.0 for s in d.segments}
+        self._height = float(height_m)
+        self._apply_geometry()
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def height_m(self) -> float:
+        """Stature in metres of the uniform scale (per-segment scales multiply it)."""
+        return self._height
+
+    @property
+    def segment_scales(self) -> dict[str, float]:
+        """Per-segment scale factors relative to the uniform stature scale."""
+        return dict(self._scales)
+
+    def set_height(self, height_m: float) -> None:
+        """Rescale the whole model to stature ``height_m``, keeping per-segment factors."""
+        if not np.isfinite(height_m) or height_m <= 0:
+            raise ModelError(f"height must be a positive number of metres, got {height_m}")
+        self._height = float(height_m)
+        self._apply_geometry()
+
+    def set_segment_scales(self, scales: Mapping[str, float]) -> None:
+        """Set the scale factor of some segments (others keep theirs).
+
+        Scaling segment ``s`` by ``f`` multiplies the offsets of everything fixed on ``s``
+        — its landmarks and the joints of its child segments — by ``f``, without
+        rebuilding the model (only placements are written).
+        """
+        for name, f in scales.items():
+            if name not in self._scales:
+                raise ModelError(f"unknown segment {name!r}; segments: {', '.join(self._scales)}")
+            if not np.isfinite(f) or f <= 0:
+                raise ModelError(f"scale of segment {name!r} must be positive, got {f}")
+        self._scales.update({k: float(v) for k, v in scales.items()})
+        self._apply_geometry()
+
+    def _apply_geometry(self) -> None:
+        m, h = self.model, self._height
+        for seg, jid in self._seg_joint.items():
+            parent = self._seg_parent[seg]
+            f = h * self._scales[parent] if parent else h
+            m.jointPlacements[jid].translation = f * self._seg_unit[seg]
+        for i, seg in enumerate(self._lm_seg):
+            off = h * self._scales[seg] * self._lm_unit[i]
+            for fid in self._lm_frames[i]:
+                m.frames[fid].placement.translation = off
+
+    # ------------------------------------------------------------- configurations
+    def dof_index(self, name: str) -> int:
+        """Tangent index of DOF ``name`` (root DOFs included)."""
+        try:
+            return self._dof_index[name]
+        except KeyError:
+            raise ModelError(f"unknown DOF {name!r}; DOFs: {', '.join(self.dof_names)}") from None
+
+    def configuration(
+        self,
+        position_m: Sequence[float] | None = None,
+        yaw_rad: float = 0.0,
+        angles: Mapping[str, float] | None = None,
+    ) -> NDArray[np.float64]:
+        """A configuration ``q`` (nq,) from a pelvis position, heading and joint angles.
+
+        ``position_m`` defaults to the neutral standing height over the origin; ``yaw_rad``
+        turns the body about world z (0 faces +x); missing angles are 0.
+        """
+        q = pin.neutral(self.model)
+        q[:3] = self._standing_root() if position_m is None else np.asarray(position_m, float)
+        q[3:7] = [0.0, 0.0, np.sin(yaw_rad / 2), np.cos(yaw_rad / 2)]
+        for name, a in (angles or {}).items():
+            i = self.dof_index(name)
+            if i < 6:
+                raise ModelError(f"{name!r} is a root DOF; pass position_m / yaw_rad instead")
+            q[i + 1] = float(a)
+        return q
+
+    def neutral(self) -> NDArray[np.float64]:
+        """Neutral standing pose, facing +x, the lowest foot point on the ground z = 0."""
+        return self.configuration()
+
+    def _standing_root(self) -> NDArray[np.float64]:
+        q = pin.neutral(self.model)
+        z = self.landmarks(q, self.definition.landmark_names)[:, 2].min()
+        return np.array([0.0, 0.0, -z])
+
+    def joint_angles(self, q: NDArray[np.floating]) -> dict[str, float]:
+        """Joint angles (rad) by DOF name, the 43 non-root DOFs."""
+        qa = np.asarray(q, float)[7:]
+        return dict(zip(self.joint_dof_names, (float(a) for a in qa), strict=True))
+
+    def integrate(self, q: NDArray[np.floating], dq: NDArray[np.floating]) -> NDArray[np.float64]:
+        """``q ⊕ dq`` (nq,) for a tangent displacement ``dq`` (nv,)."""
+        return np.asarray(pin.integrate(self.model, np.asarray(q, float), np.asarray(dq, float)))
+
+    def difference(self, q0: NDArray[np.floating], q1: NDArray[np.floating]) -> NDArray[np.float64]:
+        """``q1 ⊖ q0`` (nv,): the tangent displacement taking ``q0`` to ``q1``."""
+        return np.asarray(pin.difference(self.model, np.asarray(q0, float), np.asarray(q1, float)))
+
+    # ----------------------------------------------------------------- kinematics
+    def landmark_set(self, names: Sequence[str] | Layout | str) -> LandmarkSet:
+        """Prepare a landmark selection: a list of names, a layout or a layout name."""
+        if isinstance(names, (Layout, str)):
+            names = get_layout(names).keypoints
+        idx = []
+        for n in names:
+            if n not in self._lm_index:
+                raise ModelError(f"unknown landmark {n!r}; landmarks: {', '.join(self._lm_index)}")
+            idx.append(self._lm_index[n])
+        joints = self._lm_joint[idx]
+        frames = tuple(self._lm_frames[i][0] for i in idx)
+        return LandmarkSet(tuple(names), frames, joints, self._support[joints])
+
+    def fk(
+        self,
+        q: NDArray[np.floating],
+        landmarks: LandmarkSet | Sequence[str] | Layout | str,
+        *,
+        jacobians: bool = False,
+    ) -> Kinematics:
+        """Positions (and optionally point Jacobians) of ``landmarks`` at ``q``.
+
+        With ``J_i`` the 6 x nv world-frame (spatial) Jacobian of landmark i's parent
+        joint, split into linear and angular rows ``[J_v; J_ω]``, the point Jacobian is
+        ``J_v - [p]x J_ω`` restricted to the joints that support the landmark.
+        """
+        ls = landmarks if isinstance(landmarks, LandmarkSet) else self.landmark_set(landmarks)
+        qv = np.asarray(q, dtype=float)
+        if qv.shape != (self.nq,) or not np.isfinite(qv.sum()):
+            raise ModelError(f"q must be a finite vector of shape ({self.nq},), got {qv.shape}")
+        m, data = self.model, self.data
+        if jacobians:
+            pin.computeJointJacobians(m, data, qv)
+        else:
+            pin.forwardKinematics(m, data, qv)
+        place = pin.updateFramePlacement  # one frame at a time: cheaper than all 149
+        pos = np.array([place(m, data, f).translation for f in ls.frames])
+        if not jacobians:
+            return Kinematics(pos)
+        J = np.asarray(data.J)
+        skew = np.zeros((len(pos), 9))
+        skew[:, _SKEW_AT] = pos[:, _SKEW_FROM] * _SKEW_SIGN  # [p]x, row-major
+        Jp = J[:3] - skew.reshape(-1, 3, 3) @ J[3:]
+        Jp *= ls.support[:, None, :]
+        return Kinematics(pos, Jp)
+
+    def landmarks(
+        self, q: NDArray[np.floating], landmarks: LandmarkSet | Sequence[str] | Layout | str
+    ) -> NDArray[np.float64]:
+        """World positions (n, 3) of ``landmarks`` at ``q``."""
+        return self.fk(q, landmarks).positions_m
+
+    def keypoints(self, q: NDArray[np.floating], layout: str | Layout) -> NDArray[np.float64]:
+        """Keypoints (K, 3) of ``layout`` at ``q``."""
+        return self.fk(q, get_layout(layout).keypoints).positions_m
+
+    def copy(self) -> BodyModel:
+        """An independent model with the same stature and segment scales."""
+        other = BodyModel(self._height, self.definition)
+        other.set_segment_scales(self._scales)
+        return other
+
+
+def fk_many(
+    models: Sequence[BodyModel],
+    qs: Sequence[NDArray[np.floating]],
+    landmarks: Sequence[LandmarkSet] | Sequence[str] | Layout | str,
+    *,
+    jacobians: bool = False,
+) -> list[Kinematics]:
+    """Forward kinematics for many bodies, each with its own model and configuration."""
+    if len(models) != len(qs):
+        raise ModelError(f"got {len(models)} models but {len(qs)} configurations")
+    if isinstance(landmarks, (str, Layout)) or (
+        len(landmarks) > 0 and isinstance(landmarks[0], str)
+    ):
+        sets = [m.landmark_set(landmarks) for m in models]  # type: ignore[arg-type]
+    else:
+        sets = [s for s in landmarks if isinstance(s, LandmarkSet)]
+    return [m.fk(q, s, jacobians=jacobians) for m, q, s in zip(models, qs, sets, strict=True)]

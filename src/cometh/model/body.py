@@ -149,15 +149,20 @@ class BodyModel:
             if not np.isfinite(f) or f <= 0:
                 raise ModelError(f"scale of segment {name!r} must be positive, got {f}")
         self._scales.update({k: float(v) for k, v in scales.items()})
-        self._apply_geometry()
+        self._apply_geometry(set(scales))
 
-    def _apply_geometry(self) -> None:
+    def _apply_geometry(self, changed: set[str] | None = None) -> None:
+        """Write placements for the segments in ``changed`` (all when ``None``)."""
         m, h = self.model, self._height
         for seg, jid in self._seg_joint.items():
             parent = self._seg_parent[seg]
+            if changed is not None and parent not in changed:
+                continue
             f = h * self._scales[parent] if parent else h
             m.jointPlacements[jid].translation = f * self._seg_unit[seg]
         for i, seg in enumerate(self._lm_seg):
+            if changed is not None and seg not in changed:
+                continue
             off = h * self._scales[seg] * self._lm_unit[i]
             for fid in self._lm_frames[i]:
                 m.frames[fid].placement.translation = off
@@ -287,10 +292,11 @@ def fk_many(
     """Forward kinematics for many bodies, each with its own model and configuration."""
     if len(models) != len(qs):
         raise ModelError(f"got {len(models)} models but {len(qs)} configurations")
-    if isinstance(landmarks, (str, Layout)) or (
-        len(landmarks) > 0 and isinstance(landmarks[0], str)
-    ):
-        sets = [m.landmark_set(landmarks) for m in models]  # type: ignore[arg-type]
-    else:
+    if isinstance(landmarks, (str, Layout)):
+        sets = [m.landmark_set(landmarks) for m in models]
+    elif all(isinstance(s, LandmarkSet) for s in landmarks):
         sets = [s for s in landmarks if isinstance(s, LandmarkSet)]
+    else:
+        names = [str(n) for n in landmarks]
+        sets = [m.landmark_set(names) for m in models]
     return [m.fk(q, s, jacobians=jacobians) for m, q, s in zip(models, qs, sets, strict=True)]

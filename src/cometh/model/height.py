@@ -23,7 +23,13 @@ from cometh.errors import ModelError
 from cometh.layouts import Layout, get_layout
 from cometh.model.definition import ModelDefinition, load_definition
 
-__all__ = ["HeightEstimate", "HeightEstimator", "bone_lengths", "estimate_height"]
+__all__ = [
+    "HeightEstimate",
+    "HeightEstimator",
+    "bone_lengths",
+    "estimate_height",
+    "robust_length",
+]
 
 
 @dataclass(frozen=True)
@@ -89,6 +95,23 @@ def bone_lengths(
     return out
 
 
+def robust_length(samples_m: NDArray[np.floating], noise_std_m: float = 0.0) -> float:
+    """One bone length (m) from repeated measurements.
+
+    Without a noise model this is the median. With keypoint noise of known per-axis
+    standard deviation σ on each end, the squared measured length has expectation
+    ``L² + 6σ²`` (three axes, two endpoints), so the bias is removed as
+    ``L = sqrt(mean(d²) − 6σ²)`` over the measurements within 3.5 scaled MADs of the median.
+    """
+    v = np.asarray(samples_m, dtype=float)
+    med = float(np.median(v))
+    if noise_std_m <= 0.0:
+        return med
+    mad = 1.4826 * float(np.median(np.abs(v - med))) or 1e-9
+    inl = v[np.abs(v - med) <= 3.5 * mad]
+    return float(np.sqrt(max(float(np.mean(inl**2)) - 6.0 * noise_std_m**2, 0.25 * med**2)))
+
+
 def _combine(
     lengths: dict[str, float],
     definition: ModelDefinition,
@@ -105,7 +128,7 @@ def _combine(
     used = tuple(n for n, h in ok.items() if abs(h - med) <= rel_tol * med)
     height = float(np.mean([ok[n] for n in used]))
     scales: dict[str, float] = {}
-    for n in used:
+    for n in ok:  # every plausible bone scales its segments, clipped around s_AVG
         s = float(np.clip(ok[n] / height, 1.0 - clip, 1.0 + clip))
         for seg in props[n].segments:
             scales[seg] = s
@@ -120,16 +143,21 @@ def estimate_height(
     plausible_m: tuple[float, float] = (1.2, 2.3),
     rel_tol: float = 0.15,
     clip: float = 0.05,
+    noise_std_m: float = 0.0,
 ) -> HeightEstimate:
     """Estimate stature from one skeleton (K, 3) or a sequence (T, K, 3).
 
-    Each bone's length is the median of its measurements (robust to outlier frames),
-    turned into a stature; implausible statures (outside ``plausible_m``) and those more
-    than ``rel_tol`` (relative) from the median are rejected; the rest are averaged.
+    Each bone's length comes from its measurements by :func:`robust_length` (the median,
+    or the noise-debiased mean of squares when ``noise_std_m``, the per-axis keypoint
+    noise, is known), turned into a stature; implausible statures (outside
+    ``plausible_m``) and those more than ``rel_tol`` (relative) from the median are
+    rejected; the rest are averaged.
     """
     d = definition or load_definition()
     lengths = {
-        n: float(np.median(v)) for n, v in bone_lengths(keypoints_m, layout, d).items() if v.size
+        n: robust_length(v, noise_std_m)
+        for n, v in bone_lengths(keypoints_m, layout, d).items()
+        if v.size
     }
     return _combine(lengths, d, plausible_m, rel_tol, clip)
 
@@ -150,12 +178,14 @@ class HeightEstimator:
         plausible_m: tuple[float, float] = (1.2, 2.3),
         rel_tol: float = 0.15,
         clip: float = 0.05,
+        noise_std_m: float = 0.0,
     ) -> None:
         if window < 1:
             raise ModelError(f"window must be at least 1, got {window}")
         self.layout = get_layout(layout)
         self.definition = definition or load_definition()
         self.plausible_m, self.rel_tol, self.clip = plausible_m, rel_tol, clip
+        self.noise_std_m = noise_std_m
         self._hist: dict[str, deque[float]] = {
             b.name: deque(maxlen=window) for b in self.definition.bones
         }
@@ -168,5 +198,9 @@ class HeightEstimator:
 
     def estimate(self) -> HeightEstimate:
         """The estimate from the bone lengths in the window."""
-        lengths = {n: float(np.median(h)) for n, h in self._hist.items() if h}
+        lengths = {
+            n: robust_length(np.fromiter(h, float), self.noise_std_m)
+            for n, h in self._hist.items()
+            if h
+        }
         return _combine(lengths, self.definition, self.plausible_m, self.rel_tol, self.clip)

@@ -12,6 +12,9 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	# TrackEval (MIT) is the reference the evaluation tests compare against; its declared
+	# dependencies add 400 MB it does not need for the metrics, hence --no-deps.
+	$(BIN)/python -m pip install --quiet --no-deps trackeval==1.3.0
 	touch $(STAMP)
 
 demo: $(STAMP)

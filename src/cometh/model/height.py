@@ -90,7 +90,8 @@ def bone_lengths(
         )
     out: dict[str, NDArray[np.float64]] = {}
     for name, _, idx, _ in _pairs(lay, definition or load_definition()):
-        vals = np.concatenate([np.linalg.norm(kp[:, a] - kp[:, c], axis=-1) for a, c in idx])
+        a, c = np.array(idx).T
+        vals = np.linalg.norm(kp[:, a] - kp[:, c], axis=-1).ravel()
         out[name] = vals[np.isfinite(vals)]
     return out
 
@@ -190,10 +191,14 @@ class HeightEstimator:
             b.name: deque(maxlen=window) for b in self.definition.bones
         }
 
-    def update(self, keypoints_m: NDArray[np.floating]) -> HeightEstimate:
-        """Add the bone lengths of one skeleton (K, 3) and return the running estimate."""
+    def add(self, keypoints_m: NDArray[np.floating]) -> None:
+        """Add the bone lengths of one skeleton (K, 3) to the window."""
         for name, vals in bone_lengths(keypoints_m, self.layout, self.definition).items():
             self._hist[name].extend(float(v) for v in vals)
+
+    def update(self, keypoints_m: NDArray[np.floating]) -> HeightEstimate:
+        """Add one skeleton (K, 3) and return the running estimate."""
+        self.add(keypoints_m)
         return self.estimate()
 
     def estimate(self) -> HeightEstimate:

@@ -7,6 +7,7 @@ anatomically valid poses with identities and joint angles.
 """
 
 from cometh.errors import CometError, ConfigError, FormatError, LayoutError, ModelError
+from cometh.fusion import Aggregator, FusionConfig
 from cometh.io import (
     Body,
     Detection,
@@ -29,6 +30,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "LAYOUTS",
+    "Aggregator",
     "Body",
     "BodyModel",
     "CometError",
@@ -37,6 +39,7 @@ __all__ = [
     "Device",
     "FormatError",
     "Frame",
+    "FusionConfig",
     "HeightEstimator",
     "Intrinsics",
     "Kinematics",

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from cometh.errors import FormatError
 
 T = TypeVar("T")
+_W = TypeVar("_W", bound="JsonlWriter")
 OnError = Literal["raise", "skip"]
 log = logging.getLogger("cometh.io")
 
@@ -166,7 +167,7 @@ class JsonlWriter:
     def close(self) -> None:
         self._fh.close()
 
-    def __enter__(self) -> JsonlWriter:
+    def __enter__(self: _W) -> _W:
         return self
 
     def __exit__(self, *exc: object) -> None:

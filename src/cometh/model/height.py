@@ -54,17 +54,34 @@ class HeightEstimate:
         return bool(np.isfinite(self.height_m))
 
 
-def _pairs(
-    layout: Layout, definition: ModelDefinition
-) -> list[tuple[str, float, list[tuple[int, int]], tuple[str, ...]]]:
-    out = []
-    for b in definition.bones:
-        idx = [
-            (layout.index(a), layout.index(c)) for a, c in b.pairs if a in layout and c in layout
-        ]
-        if idx:
-            out.append((b.name, b.proportion, idx, b.segments))
-    return out
+@dataclass(frozen=True)
+class _BoneIndex:
+    """Every measurable landmark pair of a layout: endpoints (M,), bone of each (M,)."""
+
+    names: tuple[str, ...]
+    a: NDArray[np.intp]
+    c: NDArray[np.intp]
+    bone: NDArray[np.intp]
+
+    @classmethod
+    def build(cls, layout: Layout, definition: ModelDefinition) -> _BoneIndex:
+        names, a, c, bone = [], [], [], []
+        for b in definition.bones:
+            pairs = [(x, y) for x, y in b.pairs if x in layout and y in layout]
+            if not pairs:
+                continue
+            names.append(b.name)
+            for x, y in pairs:
+                a.append(layout.index(x))
+                c.append(layout.index(y))
+                bone.append(len(names) - 1)
+        arr = [np.array(v, dtype=np.intp) for v in (a, c, bone)]
+        return cls(tuple(names), arr[0], arr[1], arr[2])
+
+    def lengths(self, kp: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(..., K, 3) keypoints -> (..., M) lengths, NaN where an end is missing."""
+        d = kp[..., self.a, :] - kp[..., self.c, :]
+        return np.sqrt(np.einsum("...i,...i->...", d, d))
 
 
 def bone_lengths(
@@ -88,10 +105,11 @@ def bone_lengths(
         raise ModelError(
             f"keypoints of shape {kp.shape} do not fit layout '{lay.name}' ({len(lay)}, 3)"
         )
+    index = _BoneIndex.build(lay, definition or load_definition())
+    d = index.lengths(kp)  # (T, M)
     out: dict[str, NDArray[np.float64]] = {}
-    for name, _, idx, _ in _pairs(lay, definition or load_definition()):
-        a, c = np.array(idx).T
-        vals = np.linalg.norm(kp[:, a] - kp[:, c], axis=-1).ravel()
+    for i, name in enumerate(index.names):
+        vals = d[:, index.bone == i].ravel()
         out[name] = vals[np.isfinite(vals)]
     return out
 
@@ -190,11 +208,17 @@ class HeightEstimator:
         self._hist: dict[str, deque[float]] = {
             b.name: deque(maxlen=window) for b in self.definition.bones
         }
+        self._index = _BoneIndex.build(self.layout, self.definition)
 
     def add(self, keypoints_m: NDArray[np.floating]) -> None:
         """Add the bone lengths of one skeleton (K, 3) to the window."""
-        for name, vals in bone_lengths(keypoints_m, self.layout, self.definition).items():
-            self._hist[name].extend(float(v) for v in vals)
+        kp = np.asarray(keypoints_m, dtype=float)
+        if kp.shape != (len(self.layout), 3):
+            raise ModelError(f"keypoints of shape {kp.shape} do not fit ({len(self.layout)}, 3)")
+        d = self._index.lengths(kp)
+        names = self._index.names
+        for i in np.flatnonzero(np.isfinite(d)):
+            self._hist[names[self._index.bone[i]]].append(float(d[i]))
 
     def update(self, keypoints_m: NDArray[np.floating]) -> HeightEstimate:
         """Add one skeleton (K, 3) and return the running estimate."""

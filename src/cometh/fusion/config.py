@@ -1,0 +1,160 @@
+"""Configuration of the COMETH fuser: every constant, documented, with its default.
+
+Defaults follow the paper (Martini et al. 2025, section 4.4) where it gives a value:
+Δ = 0.07 s, at most 100 IK iterations, Λ = D = identity (as the ``weighting="identity"``
+option), γ = 1. Where our measurements showed a better value the field says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Literal
+
+from cometh.errors import ConfigError
+
+__all__ = ["FusionConfig"]
+
+Weighting = Literal["noise", "identity"]
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Every tunable constant of :class:`cometh.Aggregator`.
+
+    Synchronisation (paper 3.1):
+        sync_window_s: Δ; a message is fused at tick t_a if ``t_a - Δ < t ≤ t_a`` (0.07).
+        max_clock_jump_s: a timestamp this far from the last tick is a clock jump and is
+            rejected with a log line (s).
+        queue_size: at most this many messages wait in the queue (oldest dropped).
+    Pre-processing (3.1):
+        min_keypoints: k; detections with fewer valid keypoints are dropped (paper: k).
+        max_range_m: keypoints farther than this from their camera are dropped when the
+            rig gives the camera position and no per-device ``max_range_m`` (4.5 m,
+            Kinect v2's useful range).
+        min_confidence: keypoints with a lower confidence are dropped.
+    Association (3.2):
+        gate_m: a detection is assigned to a body only if its association cost (the
+            second-smallest keypoint distance to the body's predicted pose) is below this.
+        new_body_gate_m: unassigned detections of different devices closer than this
+            (same cost) are one new person.
+        confirm_hits: a tentative body is confirmed after this many ticks with a detection.
+        tentative_timeout_s: a tentative body unseen this long is deleted.
+        coast_timeout_s: a confirmed body unseen this long is deleted (it coasts on the
+            Kalman prediction until then).
+        output_tentative: whether tentative bodies appear in frames.
+        duplicate_merge_m: two bodies whose predicted poses are closer than this (mean
+            keypoint distance) are one person; the younger is deleted.
+    Scaling and outliers (3.3.1):
+        scale_clip: per-bone scale kept within ±this of the mean scale (0.05, paper).
+        height_window: bone-length samples kept per bone (bounded memory).
+        bone_tolerance: a measured bone differing from the body's by more than this
+            fraction (and ``bone_tolerance_m``) removes its worse keypoint.
+        bone_tolerance_m: absolute floor of that test, m.
+        keypoint_gate_m: keypoints farther than this from the body's prediction are
+            outliers once the body is confirmed.
+        swap_margin: a detection is un-swapped left/right when the swapped assignment
+            costs less than ``swap_margin`` times the direct one.
+    Inverse kinematics (3.3.2, equations 4-5):
+        ik_max_iterations: iteration cap (100, paper).
+        ik_tolerance_m: the squared residual has converged when an iteration lowers the
+            weighted RMS keypoint residual by less than this (m).
+        damping: Λ = damping · I on the step ``dq`` (1.0 in the paper).
+        ik_prior: weight (1/rad²) of a prior ``‖q − q_pred‖²`` centred on the Kalman
+            prediction; keeps weakly observed DOFs (e.g. a hip's rotation with a straight
+            knee) from following noise. Keypoint weights are in 1/m² (see ``weighting``).
+        gamma: γ of the position-limit barrier ``γ(q_L - q) ≤ dq ≤ γ(q_U - q)`` (1.0).
+        velocity_limit_scale: multiplies the model's velocity limits (paper table 1 gives
+            5th/95th percentiles of everyday motion, exceeded by walking; >1 lets the
+            fit follow fast limbs).
+        weighting: ``"noise"`` weights each target by confidence / σ(d)², σ(d) =
+            ``noise_sigma0_m + noise_k * d²`` with d its camera distance;
+            ``"identity"`` is the paper's D = I.
+        noise_sigma0_m, noise_k_per_m: the depth-noise model of the weights.
+    State observer (3.3.3, equations 6-11):
+        kf_process_noise: Σ = this · I per DOF for a step of 1/30 s (0.5, paper), scaled
+            in proportion to the real dt of each step.
+        kf_measurement_noise: R (1.0, paper); with ``kf_adaptive`` a scale on the IK's
+            own per-DOF variance instead.
+        kf_adaptive: R_i = kf_measurement_noise / I_ii with I the IK's information
+            matrix (its diagonal), so well-observed DOFs follow the fit and weakly observed
+            ones are smoothed; False is the paper's constant R.
+    Output:
+        layout: keypoint layout of the output bodies.
+        default_height_m: stature assumed until bones are measured.
+    """
+
+    sync_window_s: float = 0.07
+    max_clock_jump_s: float = 60.0
+    queue_size: int = 10_000
+    min_keypoints: int = 4
+    max_range_m: float = 4.5
+    min_confidence: float = 0.0
+    gate_m: float = 0.6
+    new_body_gate_m: float = 0.5
+    confirm_hits: int = 3
+    tentative_timeout_s: float = 0.3
+    coast_timeout_s: float = 1.0
+    output_tentative: bool = False
+    duplicate_merge_m: float = 0.25
+    scale_clip: float = 0.05
+    height_window: int = 300
+    bone_tolerance: float = 0.25
+    bone_tolerance_m: float = 0.08
+    keypoint_gate_m: float = 0.5
+    swap_margin: float = 0.7
+    ik_max_iterations: int = 100
+    ik_tolerance_m: float = 0.001
+    damping: float = 1.0
+    ik_prior: float = 0.0
+    gamma: float = 1.0
+    velocity_limit_scale: float = 3.0
+    weighting: Weighting = "noise"
+    noise_sigma0_m: float = 0.015
+    noise_k_per_m: float = 0.004
+    kf_process_noise: float = 2.0
+    kf_measurement_noise: float = 1.0
+    kf_adaptive: bool = False
+    layout: str = "body12"
+    default_height_m: float = 1.70
+
+    def __post_init__(self) -> None:
+        positive = [f.name for f in fields(self) if f.type in ("float", "int")]
+        for name in positive:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v == v:
+                raise ConfigError(f"config field {name!r} must be a number, got {v!r}")
+            if v < 0 or (v == 0 and name not in ("min_confidence", "min_keypoints", "ik_prior")):
+                raise ConfigError(f"config field {name!r} must be positive, got {v!r}")
+        if self.weighting not in ("noise", "identity"):
+            raise ConfigError(f"weighting must be 'noise' or 'identity', got {self.weighting!r}")
+        if not 0 < self.gamma <= 1:
+            raise ConfigError(f"gamma must lie in (0, 1], got {self.gamma}")
+
+    @classmethod
+    def from_dict(cls, obj: dict[str, Any]) -> FusionConfig:
+        """Build from a mapping; unknown keys are an error listing the valid ones."""
+        valid = {f.name for f in fields(cls)}
+        bad = sorted(set(obj) - valid)
+        if bad:
+            raise ConfigError(f"unknown config field(s) {bad}; valid: {', '.join(sorted(valid))}")
+        return cls(**obj)
+
+    @classmethod
+    def load(cls, path: str | Path) -> FusionConfig:
+        """Read a JSON config file (any subset of the fields)."""
+        try:
+            obj = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"cannot read config {path}: {exc}") from None
+        if not isinstance(obj, dict):
+            raise ConfigError(f"config {path} must hold a JSON object")
+        return cls.from_dict(obj)
+
+    def replace(self, **changes: Any) -> FusionConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}

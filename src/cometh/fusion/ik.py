@@ -1,0 +1,251 @@
+"""Multi-source QP inverse kinematics (paper 3.3.2, equations 4-5), in the efficient form.
+
+Per iteration, with the current landmark positions ``x_k``, Jacobians ``J_k`` (3 x nv)
+and targets ``x_{T,kc}`` from sources c with weights ``w_kc``, the paper's slack
+formulation ``min dqᵀΛdq + Σ_c δ_cᵀ D δ_c`` s.t. ``x_c + J_c dq = x_{T,c} + δ_c`` is solved
+with the slacks eliminated and the rows of one keypoint collapsed:
+
+    Σ_c w_kc ‖J_k dq − r_kc‖² = W_k ‖J_k dq − r̄_k‖² + const,
+    W_k = Σ_c w_kc,  r̄_k = Σ_c w_kc r_kc / W_k,  r_kc = x_{T,kc} − x_k,
+
+so the QP is ``min ½ dqᵀ H dq + gᵀ dq`` with ``H = 2(Λ + Σ_k W_k J_kᵀJ_k)``,
+``g = −2 Σ_k W_k J_kᵀ r̄_k``, under the box
+
+    max(γ(q_L − q), v_L dt − dq₀) ≤ dq ≤ min(γ(q_U − q), v_U dt − dq₀),
+
+the barrier of the position limits and the velocity limits over the real elapsed time
+``dt`` (``dq₀`` is the displacement already taken in this step). DAQP solves the box QP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import daqp
+import numpy as np
+from numpy.typing import NDArray
+
+from cometh.model import BodyModel, Kinematics, LandmarkSet
+
+__all__ = [
+    "IKResult",
+    "QPProblem",
+    "QPSolution",
+    "build_qp",
+    "solve_box_qp",
+    "solve_ik",
+    "step_bounds",
+]
+
+
+@dataclass(frozen=True)
+class QPProblem:
+    """``min ½ xᵀ H x + gᵀ x`` s.t. ``lower ≤ x ≤ upper``; H (n, n), g, lower, upper (n,)."""
+
+    H: NDArray[np.float64]
+    g: NDArray[np.float64]
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Outcome of :func:`solve_ik`.
+
+    Attributes:
+        q: (nq,) fitted configuration.
+        iterations: QP iterations made.
+        residual: final weighted squared residual Σ_k W_k ‖x_k − r̄_k‖² (m² · weight).
+        initial_residual: the same at the start.
+        converged: whether the residual stopped improving before the iteration cap.
+        active: active bounds of the last QP (-1 lower, +1 upper), to warm-start the next.
+        information: (nv,) diagonal of the fit's information matrix Σ_k W_k J_kᵀJ_k at
+            the last linearisation (1/rad², or 1/m² for the root translation); its inverse
+            approximates the variance of each fitted DOF.
+    """
+
+    q: NDArray[np.float64]
+    iterations: int
+    residual: float
+    initial_residual: float
+    converged: bool
+    active: NDArray[np.int8] | None = None
+    information: NDArray[np.float64] | None = None
+
+
+def build_qp(
+    jacobians: NDArray[np.floating],
+    residuals_m: NDArray[np.floating],
+    weights: NDArray[np.floating],
+    damping: float,
+    lower: NDArray[np.floating],
+    upper: NDArray[np.floating],
+    prior: float = 0.0,
+    dq_taken: NDArray[np.floating] | None = None,
+) -> QPProblem:
+    """Assemble the collapsed IK QP.
+
+    With ``prior`` > 0 the cost also holds ``prior · ‖dq₀ + dq‖²``, a Gaussian prior
+    centred on the start of the fit (the Kalman prediction): unlike the per-step damping
+    it stays in the converged solution and keeps weakly observed DOFs from drifting.
+
+    Args:
+        jacobians: (n, 3, nv) point Jacobians of the n observed keypoints.
+        residuals_m: (n, 3) weighted-mean target minus current position, r̄_k.
+        weights: (n,) total weight W_k of each keypoint (1/m²).
+        damping: Λ = damping · I.
+        lower, upper: (nv,) box on ``dq``.
+        dq_taken: (nv,) displacement already taken in this fit (for the prior).
+    """
+    J = np.asarray(jacobians, dtype=float)
+    n, _, nv = J.shape
+    sw = np.sqrt(np.asarray(weights, dtype=float))
+    Jw = (J * sw[:, None, None]).reshape(3 * n, nv)
+    rw = (np.asarray(residuals_m, dtype=float) * sw[:, None]).reshape(3 * n)
+    H = 2.0 * (Jw.T @ Jw)
+    H[np.diag_indices(nv)] += 2.0 * (damping + prior)
+    g = -2.0 * (Jw.T @ rw)
+    if prior > 0.0 and dq_taken is not None:
+        g += 2.0 * prior * np.asarray(dq_taken, dtype=float)
+    return QPProblem(H, g, np.asarray(lower, float), np.asarray(upper, float))
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """Solution ``x`` of a box QP and its active bounds (-1 lower, +1 upper, 0 free)."""
+
+    x: NDArray[np.float64]
+    active: NDArray[np.int8]
+
+
+def solve_box_qp(problem: QPProblem, warm: NDArray[np.int8] | None = None) -> QPSolution:
+    """Solve a box-constrained QP with DAQP (its simple-bounds form).
+
+    Variables whose row and column of H are zero off the diagonal and whose g is zero
+    (DOFs that move no observed keypoint) have the solution 0 when 0 is inside their box;
+    they are left out of the DAQP call. ``warm`` (from a previous, similar solve) seeds
+    DAQP's working set.
+    """
+    H, g, lo, hi = problem.H, problem.g, problem.lower, problem.upper
+    n = g.size
+    coupled = (np.abs(H).sum(axis=1) - np.abs(np.diag(H)) > 0) | (g != 0)
+    coupled |= (lo > 0) | (hi < 0)
+    idx = np.flatnonzero(coupled)
+    x = np.zeros(n)
+    active = np.zeros(n, dtype=np.int8)
+    if idx.size == 0:
+        return QPSolution(x, active)
+    Hr = np.ascontiguousarray(H[np.ix_(idx, idx)])
+    gr, lr, hr = g[idx], lo[idx], hi[idx]
+    sense = np.zeros(idx.size, dtype=np.int32)
+    if warm is not None:
+        w = warm[idx]
+        sense[w > 0] = 1  # active at the upper bound
+        sense[w < 0] = 3  # active at the lower bound
+    xr, _, flag, _ = daqp.solve(Hr, gr, np.zeros((0, idx.size)), hr, lr, sense)
+    if flag < 1 and warm is not None:  # a stale working set: solve cold
+        xr, _, flag, _ = daqp.solve(Hr, gr, np.zeros((0, idx.size)), hr, lr, np.zeros_like(sense))
+    if flag < 1:  # numerically infeasible box: fall back to the clipped Newton step
+        xr = np.clip(np.linalg.solve(Hr, -gr), lr, hr)
+    x[idx] = xr
+    span = 1e-12 * np.maximum(1.0, np.abs(x))
+    active[(x <= lo + span) & (lo < 0)] = -1
+    active[(x >= hi - span) & (hi > 0)] = 1
+    return QPSolution(x, active)
+
+
+def step_bounds(
+    body: BodyModel,
+    q: NDArray[np.floating],
+    dq_taken: NDArray[np.floating],
+    dt_s: float | None,
+    gamma: float,
+    velocity_scale: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The box on the next ``dq`` (see the module docstring); ``dt_s=None`` drops the
+    velocity limits (a body's first fit)."""
+    angles = np.asarray(q, dtype=float)[7:]
+    lo = np.full(body.nv, -np.inf)
+    hi = np.full(body.nv, np.inf)
+    lo[6:] = gamma * (body.lower_rad[6:] - angles)
+    hi[6:] = gamma * (body.upper_rad[6:] - angles)
+    if dt_s is not None:
+        lo = np.maximum(lo, velocity_scale * body.velocity_lower * dt_s - dq_taken)
+        hi = np.minimum(hi, velocity_scale * body.velocity_upper * dt_s - dq_taken)
+    lo = np.minimum(lo, 0.0)  # a joint outside its range may always move back or stay
+    hi = np.maximum(hi, 0.0)
+    return lo, hi
+
+
+def solve_ik(
+    body: BodyModel,
+    q0: NDArray[np.floating],
+    landmarks: LandmarkSet,
+    targets_m: NDArray[np.floating],
+    weights: NDArray[np.floating],
+    *,
+    dt_s: float | None,
+    damping: float = 1.0,
+    prior: float = 0.0,
+    gamma: float = 1.0,
+    velocity_scale: float = 1.0,
+    max_iterations: int = 100,
+    tolerance_m: float = 1e-3,
+    warm: NDArray[np.int8] | None = None,
+    start_kinematics: Kinematics | None = None,
+) -> IKResult:
+    """Iterate the QP from ``q0`` until the weighted squared residual converges.
+
+    Args:
+        landmarks: the n landmarks that have targets.
+        targets_m: (n, 3) weighted-mean target of each landmark.
+        weights: (n,) total weight of each landmark (positive).
+        dt_s: real time since the last fit (velocity limits), or ``None``.
+        prior: weight of the prior on the total displacement (see :func:`build_qp`).
+        tolerance_m: stop when an iteration lowers the weighted RMS keypoint residual
+            ``sqrt(Σ W_k‖r_k‖² / Σ W_k)`` by less than this (m).
+        warm: active bounds of a previous fit, to seed the QP solver.
+        start_kinematics: positions and Jacobians of ``landmarks`` at ``q0`` when the
+            caller has them already.
+    """
+    q = np.asarray(q0, dtype=float).copy()
+    T = np.asarray(targets_m, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    wsum = float(w.sum())
+    dq_taken = np.zeros(body.nv)
+    kin = (
+        start_kinematics if start_kinematics is not None else body.fk(q, landmarks, jacobians=True)
+    )
+    J = kin.jacobians
+    if J is None:
+        J = body.fk(q, landmarks, jacobians=True).jacobians
+        assert J is not None
+    r = T - kin.positions_m
+    cost = float(np.sum(w * np.sum(r * r, axis=1)))
+    start = fit = cost
+    it, converged = 0, False
+    while it < max_iterations:
+        lo, hi = step_bounds(body, q, dq_taken, dt_s, gamma, velocity_scale)
+        sol = solve_box_qp(build_qp(J, r, w, damping, lo, hi, prior, dq_taken), warm)
+        dq, warm = sol.x, sol.active
+        q_new = body.integrate(q, dq)
+        r_new = T - body.landmarks(q_new, landmarks)
+        fit_new = float(np.sum(w * np.sum(r_new * r_new, axis=1)))
+        taken = dq_taken + dq
+        cost_new = fit_new + prior * float(taken @ taken)
+        it += 1
+        if cost_new > cost:  # linearisation overshoot: keep the better iterate
+            converged = True
+            break
+        gain = cost - cost_new
+        q, r, dq_taken = q_new, r_new, taken
+        cost, fit = cost_new, fit_new
+        rms_gain = np.sqrt(max(fit + gain, 0.0) / wsum) - np.sqrt(max(fit, 0.0) / wsum)
+        if rms_gain <= tolerance_m or not np.any(dq):
+            converged = True
+            break
+        if it < max_iterations:  # linearise again only when another step will be taken
+            J = body.fk(q, landmarks, jacobians=True).jacobians
+            assert J is not None
+    info = np.einsum("n,nij,nij->j", w, J, J)
+    return IKResult(q, it, fit, start, converged, warm, info)

@@ -1,0 +1,176 @@
+"""The Aggregator end to end on a synthetic stream, and its behaviour on bad input."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from cometh import Aggregator
+from cometh.fusion import FusionConfig
+from synthetic import Stream, make_stream
+
+
+def run(stream: Stream, agg: Aggregator) -> list:
+    frames, i = [], 0
+    for t in stream.ticks:
+        while i < len(stream.messages) and stream.messages[i].timestamp <= t + 1e-9:
+            agg.add(stream.messages[i])
+            i += 1
+        frames.append(agg.step(t))
+    return frames
+
+
+def errors_vs_truth(frames: list, stream: Stream, skip: int = 15) -> float:
+    errs = []
+    for fr, truth in list(zip(frames, stream.truth, strict=True))[skip:]:
+        for b in fr.bodies:
+            errs.append(min(np.nanmean(np.linalg.norm(b.keypoints_m - p, axis=1)) for p in truth))
+    return float(np.mean(errs))
+
+
+def average_of_views_error(stream: Stream, cameras: int, skip: int = 15) -> float:
+    errs = []
+    for k, truth in enumerate(stream.truth[skip:], start=skip):
+        msgs = stream.messages[k * cameras : (k + 1) * cameras]
+        for i, p in enumerate(truth):
+            views = np.stack([m.detections[i].keypoints_m for m in msgs])
+            with np.errstate(all="ignore"):
+                avg = np.nanmean(views, axis=0)
+            errs.append(np.nanmean(np.linalg.norm(avg - p, axis=1)))
+    return float(np.mean(errs))
+
+
+@pytest.fixture(scope="module")
+def stream() -> Stream:
+    return make_stream(people=2, cameras=3, seconds=4.0, seed=1)
+
+
+def test_tracks_two_people_with_stable_ids_and_complete_poses(stream: Stream) -> None:
+    agg = Aggregator(rig=stream.rig)
+    frames = run(stream, agg)
+    late = frames[10:]
+    assert all(len(f.bodies) == 2 for f in late)
+    assert {b.id for f in late for b in f.bodies} == {1, 2}
+    for f in late:
+        for b in f.bodies:
+            assert np.isfinite(b.keypoints_m).all() and b.keypoints_m.shape == (12, 3)
+            assert b.joint_angles is not None and len(b.joint_angles) == 43
+            assert b.height is not None and 1.4 < b.height < 2.1
+    ours = errors_vs_truth(frames, stream)
+    avg = average_of_views_error(stream, 3)
+    assert ours < avg, (ours, avg)
+
+
+def test_heights_converge(stream: Stream) -> None:
+    agg = Aggregator(rig=stream.rig)
+    frames = run(stream, agg)
+    heights = sorted(b.height for b in frames[-1].bodies)
+    np.testing.assert_allclose(heights, [1.6, 1.9], atol=0.04)
+
+
+def test_identity_weighting_option_runs(stream: Stream) -> None:
+    agg = Aggregator(rig=stream.rig, config={"weighting": "identity", "ik_prior": 0.0})
+    frames = run(stream, agg)
+    assert len(frames[-1].bodies) == 2
+
+
+def good(t: float, device: str = "cam0") -> dict:
+    return {"device": device, "timestamp": t, "layout": "body12",
+            "detections": [{"keypoints": [[0.1 * i, 0.0, 1.0] for i in range(12)]}]}  # fmt: skip
+
+
+def warm_aggregator(stream: Stream) -> Aggregator:
+    agg = Aggregator(rig=stream.rig)
+    run(make_stream(people=2, cameras=3, seconds=1.0, seed=2), agg)
+    assert len(agg.step(1.0).bodies) == 2
+    return agg
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"device": "cam0", "timestamp": 1.01, "layout": "body12",
+         "detections": [{"keypoints": [[float("nan"), 0, 1]] + [[0, 0, 1]] * 11}]},
+        {"device": "cam0", "timestamp": 1.01, "layout": "body12",
+         "detections": [{"keypoints": [[float("inf"), 0, 1]] + [[0, 0, 1]] * 11}]},
+        {"device": "cam0", "timestamp": 1.01, "layout": "body12",
+         "detections": [{"keypoints": [[0, 0, 1]] * 5}]},
+        {"device": "cam0", "timestamp": 1.01, "layout": "smpl24", "detections": []},
+        {"device": "cam9", "timestamp": 1.01, "layout": "body12", "detections": []},
+        {"device": "cam0", "timestamp": float("nan"), "layout": "body12", "detections": []},
+        {"device": "cam0", "timestamp": 1e6, "layout": "body12", "detections": []},
+        {"timestamp": 1.01, "layout": "body12", "detections": []},
+        "not a message",
+    ],
+)  # fmt: skip
+def test_bad_messages_are_rejected_and_logged_without_losing_bodies(
+    stream: Stream, bad: object, caplog: pytest.LogCaptureFixture
+) -> None:
+    agg = warm_aggregator(stream)
+    with caplog.at_level(logging.WARNING, logger="cometh.fusion"):
+        assert agg.add(bad) is False  # type: ignore[arg-type]
+    assert caplog.records, "the rejection must be logged"
+    assert agg.stats.rejected >= 1
+    assert len(agg.step(1.04).bodies) == 2
+
+
+def test_duplicate_and_backward_inputs(stream: Stream, caplog: pytest.LogCaptureFixture) -> None:
+    agg = warm_aggregator(stream)
+    assert agg.add(good(1.02)) is True
+    assert agg.add(good(1.02)) is False  # duplicate
+    frame = agg.step(1.04)
+    with caplog.at_level(logging.WARNING, logger="cometh.fusion"):
+        again = agg.step(1.00)  # backward tick: the previous frame, nothing changes
+        same = agg.step(1.04)
+    assert again is frame and same is frame
+    assert "not after the previous tick" in caplog.text
+    assert agg.add(good(0.5)) is False  # far behind the stream: too late
+    assert agg.stats.sync.late >= 1
+
+
+def test_empty_messages_and_silent_devices(stream: Stream) -> None:
+    agg = warm_aggregator(stream)
+    ids = {b.id for b in agg.step(1.01).bodies}
+    # Every device reports an empty view: bodies coast, then are deleted after the timeout.
+    t = 1.01
+    for k in range(1, 200):
+        t = 1.01 + k / 30
+        for c in range(3):
+            assert agg.add(
+                {"device": f"cam{c}", "timestamp": t, "layout": "body12", "detections": []}
+            )
+        frame = agg.step(t)
+        if t < 1.5:
+            assert {b.id for b in frame.bodies} == ids
+    assert frame.bodies == []
+    # Minutes of silence, then people again: new ids, never reused.
+    t += 180.0
+    again = make_stream(people=2, cameras=3, seconds=1.0, seed=3)
+    agg2_frames = []
+    for k, tick in enumerate(again.ticks):
+        for m in again.messages[3 * k : 3 * k + 3]:
+            m.timestamp += t
+            agg.add(m)
+        agg2_frames.append(agg.step(t + tick))
+    new_ids = {b.id for b in agg2_frames[-1].bodies}
+    assert len(new_ids) == 2 and not (new_ids & ids)
+
+
+def test_one_silent_device_does_not_block(stream: Stream) -> None:
+    agg = Aggregator(rig=stream.rig)
+    msgs = [m for m in stream.messages if m.device != "cam2" or m.timestamp < 1.0]
+    frames = run(Stream(msgs, stream.truth, stream.rig, stream.ticks), agg)
+    assert all(len(f.bodies) == 2 for f in frames[20:])
+
+
+def test_config_validation() -> None:
+    from cometh.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="valid"):
+        Aggregator(config={"sync_windw_s": 0.1})
+    with pytest.raises(ConfigError):
+        FusionConfig(gamma=2.0)
+    with pytest.raises(ConfigError):
+        FusionConfig(sync_window_s=-1.0)

@@ -1,0 +1,106 @@
+"""QP inverse kinematics: the QP against an independent bounded least-squares solver,
+bounds, and convergence of the iteration on clean targets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from cometh.fusion.ik import build_qp, solve_box_qp, solve_ik, step_bounds
+from cometh.model import BodyModel
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_box_qp_matches_bounded_least_squares(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, nv = 12, 49
+    J = rng.normal(scale=0.3, size=(n, 3, nv))
+    J[:, :, rng.choice(nv, 10, replace=False)] = 0.0  # unobserved DOFs
+    r = rng.normal(scale=0.1, size=(n, 3))
+    w = rng.uniform(10, 1000, n)
+    lam, prior = 0.5, 2.0
+    taken = rng.normal(scale=0.05, size=nv)
+    lo = -rng.uniform(0.0, 0.05, nv)
+    hi = rng.uniform(0.0, 0.05, nv)
+    sol = solve_box_qp(build_qp(J, r, w, lam, lo, hi, prior, taken))
+    # Independent: min Σ w‖J dq − r‖² + λ‖dq‖² + prior‖taken + dq‖² as stacked least squares.
+    sw = np.sqrt(w)
+    A = np.vstack([(J * sw[:, None, None]).reshape(3 * n, nv), np.sqrt(lam) * np.eye(nv),
+                   np.sqrt(prior) * np.eye(nv)])  # fmt: skip
+    b = np.concatenate([(r * sw[:, None]).ravel(), np.zeros(nv), -np.sqrt(prior) * taken])
+    ref = lsq_linear(A, b, bounds=(lo, hi), method="bvls", tol=1e-14)
+    np.testing.assert_allclose(sol.x, ref.x, atol=1e-8)
+    assert np.all(sol.x >= lo - 1e-12) and np.all(sol.x <= hi + 1e-12)
+    assert set(np.unique(sol.active)) <= {-1, 0, 1}
+
+
+def test_warm_start_gives_the_same_solution() -> None:
+    rng = np.random.default_rng(9)
+    J = rng.normal(size=(12, 3, 49))
+    prob = build_qp(
+        J, rng.normal(size=(12, 3)), np.ones(12), 1.0, -0.01 * np.ones(49), 0.01 * np.ones(49)
+    )
+    cold = solve_box_qp(prob)
+    warm = solve_box_qp(prob, cold.active)
+    np.testing.assert_allclose(warm.x, cold.x, atol=1e-10)
+
+
+def test_step_bounds_combine_barrier_and_velocity() -> None:
+    body = BodyModel(1.75)
+    q = body.neutral()
+    i = body.dof_index("knee_flexion_l")
+    q[i + 1] = body.upper_rad[i] - 0.01  # 0.01 rad below the upper limit
+    lo, hi = step_bounds(body, q, np.zeros(body.nv), 0.1, gamma=0.5, velocity_scale=1.0)
+    assert hi[i] == pytest.approx(0.5 * 0.01)
+    assert lo[i] == pytest.approx(body.velocity_lower[i] * 0.1)
+    lo2, hi2 = step_bounds(body, q, np.zeros(body.nv), None, gamma=1.0, velocity_scale=1.0)
+    assert np.isinf(lo2[:6]).all() and hi2[i] == pytest.approx(0.01)
+    assert np.all(lo <= 0) and np.all(hi >= 0)
+
+
+def test_ik_recovers_a_pose_from_clean_targets() -> None:
+    body = BodyModel(1.8)
+    ls = body.landmark_set("coco17")
+    truth = body.configuration(
+        position_m=[0.4, -0.3, 0.9], yaw_rad=0.5,
+        angles={"hip_flexion_l": 0.5, "knee_flexion_l": 0.8, "shoulder_flexion_r": 0.9,
+                "elbow_flexion_r": 1.0, "lumbar_flexion": 0.1},
+    )  # fmt: skip
+    targets = body.landmarks(truth, ls)
+    start = body.configuration(position_m=[0.3, -0.2, 0.95], yaw_rad=0.3)
+    res = solve_ik(body, start, ls, targets, np.full(len(ls.names), 1e4), dt_s=None,
+                   damping=1.0, max_iterations=100, tolerance_m=1e-6)  # fmt: skip
+    err = np.linalg.norm(body.landmarks(res.q, ls) - targets, axis=1)
+    assert err.max() < 1e-3 and res.residual < res.initial_residual
+    assert res.iterations > 1
+
+
+def test_ik_respects_velocity_limits() -> None:
+    body = BodyModel(1.75)
+    ls = body.landmark_set("body12")
+    q0 = body.neutral()
+    far = body.configuration(angles={"knee_flexion_l": 1.5, "hip_flexion_l": 1.0})
+    dt = 0.05
+    res = solve_ik(body, q0, ls, body.landmarks(far, ls), np.full(12, 1e4), dt_s=dt,
+                   velocity_scale=1.0, max_iterations=50)  # fmt: skip
+    moved = body.difference(q0, res.q)
+    assert np.all(moved <= body.velocity_upper * dt + 1e-9)
+    assert np.all(moved >= body.velocity_lower * dt - 1e-9)
+    assert moved[body.dof_index("knee_flexion_l")] == pytest.approx(
+        body.velocity_upper[body.dof_index("knee_flexion_l")] * dt
+    )
+
+
+def test_ik_keeps_joints_inside_position_limits() -> None:
+    body = BodyModel(1.75)
+    ls = body.landmark_set("body12")
+    q0 = body.neutral()
+    target = body.landmarks(q0, ls)
+    # Ask for a wrist far behind the back: the elbow cannot hyper-extend past its limit.
+    target[ls.names.index("left_wrist")] += [-0.5, 0.0, 0.3]
+    res = solve_ik(body, q0, ls, target, np.full(12, 1e4), dt_s=None, max_iterations=100)
+    angles = res.q[7:]
+    assert np.all(angles >= body.lower_rad[6:] - 1e-9) and np.all(
+        angles <= body.upper_rad[6:] + 1e-9
+    )

@@ -179,30 +179,38 @@ class Aggregator:
         return False
 
     def _preprocess(self, msg: Message) -> list[_Obs]:
+        """Range, confidence and minimum-keypoint filters; noise weights (paper 3.1)."""
         cfg = self.config
+        if not msg.detections:
+            return []
         dev = self.rig.get(msg.device) if self.rig is not None else None
         idx = self._maps[msg.layout]
+        kp = np.stack([d.keypoints_m for d in msg.detections])  # (D, K, 3)
+        conf = np.stack([
+            d.confidence if d.confidence is not None else np.ones(kp.shape[1])
+            for d in msg.detections
+        ])  # fmt: skip
+        ok = np.isfinite(kp).all(axis=2) & (conf >= cfg.min_confidence) & (conf > 0)
+        dist = np.zeros(conf.shape)
+        if dev is not None:
+            diff = kp - dev.position_m
+            dist = np.sqrt(np.einsum("dkc,dkc->dk", diff, diff))
+            limit = dev.max_range_m if dev.max_range_m is not None else cfg.max_range_m
+            ok &= dist <= limit  # NaN compares False
+        if cfg.weighting == "identity":
+            weight = ok.astype(float)
+        else:
+            sigma = cfg.noise_sigma0_m + cfg.noise_k_per_m * np.where(ok, dist, 0.0) ** 2
+            weight = np.where(ok, conf / sigma**2, 0.0)
+        enough = ok.sum(axis=1) >= max(cfg.min_keypoints, 1)
+        self.stats.detections_dropped += int((~enough).sum())
         out = []
-        for det in msg.detections:
-            kp = det.keypoints_m
-            conf = det.confidence if det.confidence is not None else np.ones(len(kp))
-            ok = np.isfinite(kp).all(axis=1) & (conf >= cfg.min_confidence) & (conf > 0)
-            dist = np.zeros(len(kp))
-            if dev is not None:
-                dist = np.linalg.norm(kp - dev.position_m, axis=1)
-                limit = dev.max_range_m if dev.max_range_m is not None else cfg.max_range_m
-                ok &= np.where(np.isfinite(dist), dist <= limit, False)
-            if ok.sum() < max(cfg.min_keypoints, 1):
-                self.stats.detections_dropped += 1
-                continue
-            x = np.full((len(self._names), 3), np.nan)
-            w = np.zeros(len(self._names))
-            x[idx[ok]] = kp[ok]
-            if cfg.weighting == "identity":
-                w[idx[ok]] = 1.0
-            else:
-                sigma = cfg.noise_sigma0_m + cfg.noise_k_per_m * dist[ok] ** 2
-                w[idx[ok]] = conf[ok] / sigma**2
+        n = len(self._names)
+        for d in np.flatnonzero(enough):
+            x = np.full((n, 3), np.nan)
+            w = np.zeros(n)
+            x[idx[ok[d]]] = kp[d, ok[d]]
+            w[idx] = weight[d]
             out.append(_Obs(msg.device, x, w))
         return out
 
@@ -304,7 +312,7 @@ class Aggregator:
         tr.last_seen_s = t
         tr.observed_s[seen] = t
         scale_before = tr.scale_version
-        if tr.hits <= 10 or tr.hits % 15 == 0:
+        if tr.hits <= 5 or tr.hits % 30 == 0:
             self._rescale(tr)
         ik = solve_ik(
             tr.body, tr.q, self._lset, targets, wsum, dt_s=dt,
@@ -402,12 +410,13 @@ class Aggregator:
         keep.sort(key=lambda tr: (tr.status is not TrackStatus.CONFIRMED, tr.born_s, tr.id))
         poses = [tr.body.landmarks(tr.q, self._lset) for tr in keep]
         alive: list[int] = []
+        stack = np.stack(poses) if poses else np.zeros((0, len(self._names), 3))
         for i in range(len(keep)):
-            dup = any(
-                float(np.nanmean(np.linalg.norm(poses[i] - poses[j], axis=1)))
-                < cfg.duplicate_merge_m
-                for j in alive
-            )
+            dup = False
+            if alive:
+                diff = stack[alive] - stack[i]
+                mean = np.sqrt(np.einsum("akc,akc->ak", diff, diff)).mean(axis=1)
+                dup = bool((mean < cfg.duplicate_merge_m).any())
             if dup:
                 self.stats.bodies_deleted += 1
                 log.debug("body %d merged into an elder duplicate", keep[i].id)

@@ -121,34 +121,22 @@ class QPSolution:
 def solve_box_qp(problem: QPProblem, warm: NDArray[np.int8] | None = None) -> QPSolution:
     """Solve a box-constrained QP with DAQP (its simple-bounds form).
 
-    Variables whose row and column of H are zero off the diagonal and whose g is zero
-    (DOFs that move no observed keypoint) have the solution 0 when 0 is inside their box;
-    they are left out of the DAQP call. ``warm`` (from a previous, similar solve) seeds
-    DAQP's working set.
+    ``warm`` (active bounds of a previous, similar solve) seeds DAQP's working set.
     """
     H, g, lo, hi = problem.H, problem.g, problem.lower, problem.upper
     n = g.size
-    coupled = (np.abs(H).sum(axis=1) - np.abs(np.diag(H)) > 0) | (g != 0)
-    coupled |= (lo > 0) | (hi < 0)
-    idx = np.flatnonzero(coupled)
-    x = np.zeros(n)
-    active = np.zeros(n, dtype=np.int8)
-    if idx.size == 0:
-        return QPSolution(x, active)
-    Hr = np.ascontiguousarray(H[np.ix_(idx, idx)])
-    gr, lr, hr = g[idx], lo[idx], hi[idx]
-    sense = np.zeros(idx.size, dtype=np.int32)
+    sense = np.zeros(n, dtype=np.int32)
     if warm is not None:
-        w = warm[idx]
-        sense[w > 0] = 1  # active at the upper bound
-        sense[w < 0] = 3  # active at the lower bound
-    xr, _, flag, _ = daqp.solve(Hr, gr, np.zeros((0, idx.size)), hr, lr, sense)
+        sense[warm > 0] = 1  # active at the upper bound
+        sense[warm < 0] = 3  # active at the lower bound
+    x, _, flag, _ = daqp.solve(H, g, np.zeros((0, n)), hi, lo, sense)
     if flag < 1 and warm is not None:  # a stale working set: solve cold
-        xr, _, flag, _ = daqp.solve(Hr, gr, np.zeros((0, idx.size)), hr, lr, np.zeros_like(sense))
+        x, _, flag, _ = daqp.solve(H, g, np.zeros((0, n)), hi, lo, np.zeros_like(sense))
     if flag < 1:  # numerically infeasible box: fall back to the clipped Newton step
-        xr = np.clip(np.linalg.solve(Hr, -gr), lr, hr)
-    x[idx] = xr
+        x = np.clip(np.linalg.solve(H, -g), lo, hi)
+    x = np.asarray(x, dtype=float)
     span = 1e-12 * np.maximum(1.0, np.abs(x))
+    active = np.zeros(n, dtype=np.int8)
     active[(x <= lo + span) & (lo < 0)] = -1
     active[(x >= hi - span) & (hi > 0)] = 1
     return QPSolution(x, active)
@@ -224,10 +212,21 @@ def solve_ik(
     cost = float(np.sum(w * np.sum(r * r, axis=1)))
     start = fit = cost
     it, converged = 0, False
+    active = np.zeros(body.nv, dtype=np.int8) if warm is None else warm.copy()
     while it < max_iterations:
         lo, hi = step_bounds(body, q, dq_taken, dt_s, gamma, velocity_scale)
-        sol = solve_box_qp(build_qp(J, r, w, damping, lo, hi, prior, dq_taken), warm)
-        dq, warm = sol.x, sol.active
+        # DOFs that move no observed keypoint stay put (0 is always inside the box): the
+        # QP is solved over the others only.
+        moving = np.abs(J).sum(axis=(0, 1)) > 0.0
+        if prior > 0.0:
+            moving |= dq_taken != 0.0
+        cols = np.flatnonzero(moving)
+        qp = build_qp(J[:, :, cols], r, w, damping, lo[cols], hi[cols], prior, dq_taken[cols])
+        sol = solve_box_qp(qp, active[cols])
+        dq = np.zeros(body.nv)
+        dq[cols] = sol.x
+        active[:] = 0
+        active[cols] = sol.active
         q_new = body.integrate(q, dq)
         r_new = T - body.landmarks(q_new, landmarks)
         fit_new = float(np.sum(w * np.sum(r_new * r_new, axis=1)))
@@ -248,4 +247,4 @@ def solve_ik(
             J = body.fk(q, landmarks, jacobians=True).jacobians
             assert J is not None
     info = np.einsum("n,nij,nij->j", w, J, J)
-    return IKResult(q, it, fit, start, converged, warm, info)
+    return IKResult(q, it, fit, start, converged, active, info)

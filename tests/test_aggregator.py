@@ -174,3 +174,33 @@ def test_config_validation() -> None:
         FusionConfig(gamma=2.0)
     with pytest.raises(ConfigError):
         FusionConfig(sync_window_s=-1.0)
+
+
+def test_a_ghost_seen_by_one_camera_is_not_confirmed() -> None:
+    from cometh.io import Detection, Device, Intrinsics, Message, Rig
+
+    # Three cameras around the origin, all looking at it; a skeleton reported only by cam0.
+    devices = []
+    for c, a in enumerate((0.0, 2.1, 4.2)):
+        pos = np.array([3.0 * np.cos(a), 3.0 * np.sin(a), 1.5])
+        z = -pos / np.linalg.norm(pos)  # optical axis toward the origin
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        R = np.stack([x, y, z], axis=1)
+        devices.append(
+            Device(f"cam{c}", pos, R, 30.0, Intrinsics(500, 500, 320, 240, 640, 480), 4.5)
+        )
+    rig = Rig(tuple(devices))
+    stream = make_stream(people=1, cameras=1, seconds=1.5, seed=4)
+    for only_one in (True, False):
+        agg = Aggregator(rig=rig)
+        for k, t in enumerate(stream.ticks):
+            det = stream.messages[k].detections[0]
+            kp = det.keypoints_m - np.nanmean(det.keypoints_m, axis=0) + [0.0, 0.0, 0.9]
+            for dev in devices:
+                seen = dev.id == "cam0" or not only_one
+                dets = [Detection(kp)] if seen else []
+                agg.add(Message(dev.id, t, "body12", dets))
+            frame = agg.step(t)
+        assert len(frame.bodies) == (0 if only_one else 1)

@@ -310,3 +310,17 @@ def test_running_estimator_memory_is_bounded() -> None:
     for _ in range(50):
         est.update(kp)
     assert all(len(h) <= 20 for h in est._hist.values())  # two sides per bone per frame
+
+
+def test_height_from_two_disagreeing_bones_is_finite() -> None:
+    body = BodyModel(1.75)
+    kp = np.full((12, 3), np.nan)
+    lay = LAYOUTS["body12"]
+    kp[lay.index("left_hip")] = [0, 0, 1.0]
+    kp[lay.index("left_knee")] = [0, 0, 0.57]  # thigh 0.43 m -> 1.76 m
+    kp[lay.index("left_elbow")] = [0, 0, 1.0]
+    kp[lay.index("left_wrist")] = [0, 0, 0.66]  # forearm 0.34 m -> 2.33 m: implausible
+    kp[lay.index("left_shoulder")] = [0, 0, 1.25]  # upper arm 0.25 m -> 1.34 m
+    est = estimate_height(kp, "body12")
+    assert est.valid and 1.3 < est.height_m < 1.8
+    assert body.height_m == 1.75

@@ -33,7 +33,7 @@ from cometh.fusion.outliers import remove_outliers_batch
 from cometh.fusion.swap import correct_swaps, swap_permutations
 from cometh.fusion.sync import MeasurementQueue, SyncStats
 from cometh.fusion.track import Track, TrackStatus
-from cometh.io import Body, Frame, Message, Rig, load_rig, parse_message, parse_rig
+from cometh.io import Body, Device, Frame, Message, Rig, load_rig, parse_message, parse_rig
 from cometh.layouts import Layout, get_layout
 from cometh.model import BodyModel, HeightEstimator, Kinematics, LandmarkSet, estimate_height
 
@@ -196,6 +196,7 @@ class Aggregator:
             diff = kp - dev.position_m
             dist = np.sqrt(np.einsum("dkc,dkc->dk", diff, diff))
             limit = dev.max_range_m if dev.max_range_m is not None else cfg.max_range_m
+            limit *= cfg.range_scale
             ok &= dist <= limit  # NaN compares False
         if cfg.weighting == "identity":
             weight = ok.astype(float)
@@ -230,7 +231,8 @@ class Aggregator:
         self._t = t
         self.stats.ticks += 1
         cfg = self.config
-        obs = [o for m in self._queue.pop_ready(t) for o in self._preprocess(m)]
+        ready = self._queue.pop_ready(t)
+        obs = [o for m in ready for o in self._preprocess(m)]
         # Predict every body to t; the kinematics there also start each IK fit.
         kins: list[Kinematics] = []
         for tr in self._tracks:
@@ -260,16 +262,44 @@ class Aggregator:
                 leftovers.extend(dev_obs[j] for j in res.unassigned_detections)
             else:
                 leftovers.extend(dev_obs)
+        self._corroborate(assigned, {m.device for m in ready}, preds)
         for b, tr in enumerate(self._tracks):
             if b in assigned:
                 try:
                     self._update_track(tr, assigned[b], kins[b], t)
                 except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
                     log.warning("body %d: update failed (%s); coasting", tr.id, exc)
+        if leftovers and preds:  # a leftover on an existing body is not a new person
+            cost = association_cost(np.stack([o.keypoints_m for o in leftovers]), np.stack(preds))
+            near = (cost <= cfg.birth_exclusion_m).any(axis=0)
+            leftovers = [o for o, n in zip(leftovers, near, strict=True) if not n]
         self._create_tracks(leftovers, t)
         self._life_cycle(t)
         self._last_frame = self._output(t)
         return self._last_frame
+
+    def _corroborate(
+        self, assigned: dict[int, list[_Obs]], devices: set[str], preds: list[NDArray[np.float64]]
+    ) -> None:
+        """Evidence for tentative bodies: a device that sent a message and whose view holds
+        the body either saw it (support) or did not (a contradiction, as for a ghost that
+        only one camera reports)."""
+        if self.rig is None:
+            return
+        for b, tr in enumerate(self._tracks):
+            if tr.status is not TrackStatus.TENTATIVE:
+                continue
+            saw = {o.device for o in assigned.get(b, [])}
+            tr.seen_by |= saw
+            tr.support += len(saw)
+            ok = np.isfinite(preds[b]).all(axis=1)
+            if not ok.any():
+                continue
+            centre = preds[b][ok].mean(axis=0)
+            for dev_id in devices - saw:
+                dev = self.rig.get(dev_id)
+                if dev is not None and _in_view(dev, centre, self.config.range_scale):
+                    tr.contradictions += 1
 
     def _clean(
         self, tr: Track, x: NDArray[np.float64], pred: NDArray[np.float64]
@@ -394,7 +424,11 @@ class Aggregator:
         cfg = self.config
         keep = []
         for tr in self._tracks:
-            if tr.status is TrackStatus.TENTATIVE and tr.hits >= cfg.confirm_hits:
+            if (
+                tr.status is TrackStatus.TENTATIVE
+                and tr.hits >= cfg.confirm_hits
+                and (len(tr.seen_by) >= 2 or tr.contradictions <= cfg.ghost_ratio * tr.support)
+            ):
                 tr.status = TrackStatus.CONFIRMED
             timeout = (
                 cfg.coast_timeout_s
@@ -444,6 +478,20 @@ class Aggregator:
                 )
             )
         return Frame(t, self.out_layout.name, bodies)
+
+
+def _in_view(dev: Device, point_m: NDArray[np.float64], range_scale: float) -> bool:
+    """Whether ``point_m`` projects inside the image of ``dev`` within its range."""
+    if dev.intrinsics is None:
+        return False
+    p = dev.to_camera(point_m)
+    if p[2] < 0.3:
+        return False
+    if dev.max_range_m is not None and float(np.linalg.norm(p)) > dev.max_range_m * range_scale:
+        return False
+    k = dev.intrinsics
+    u, v = k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy
+    return bool(0.0 <= u < k.width and 0.0 <= v < k.height)
 
 
 def initial_configuration(

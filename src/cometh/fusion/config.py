@@ -34,13 +34,23 @@ class FusionConfig:
         max_range_m: keypoints farther than this from their camera are dropped when the
             rig gives the camera position and no per-device ``max_range_m`` (4.5 m,
             Kinect v2's useful range).
+        range_scale: multiplies every range limit (rig ``max_range_m`` or the field
+            above); beyond the nominal range depth is noisier but not useless, and the
+            noise weights already discount it.
         min_confidence: keypoints with a lower confidence are dropped.
     Association (3.2):
         gate_m: a detection is assigned to a body only if its association cost (the
             second-smallest keypoint distance to the body's predicted pose) is below this.
         new_body_gate_m: unassigned detections of different devices closer than this
             (same cost) are one new person.
-        confirm_hits: a tentative body is confirmed after this many ticks with a detection.
+        birth_exclusion_m: an unassigned detection whose association cost to an existing
+            body is below this starts no new body (a stray view of a tracked person is not
+            a new person; two people's κ₂ cost rarely falls below it).
+        confirm_hits: a tentative body is confirmed after this many ticks with a detection,
+            if two devices saw it or, when only one did, other devices whose view (rig
+            intrinsics and range) holds it missed it at most ``ghost_ratio`` times as often
+            as it was seen: a false detection of one camera is not confirmed.
+        ghost_ratio: see ``confirm_hits``.
         tentative_timeout_s: a tentative body unseen this long is deleted.
         coast_timeout_s: a confirmed body unseen this long is deleted (it coasts on the
             Kalman prediction until then).
@@ -91,10 +101,13 @@ class FusionConfig:
     queue_size: int = 10_000
     min_keypoints: int = 4
     max_range_m: float = 4.5
+    range_scale: float = 1.6
     min_confidence: float = 0.0
     gate_m: float = 0.6
     new_body_gate_m: float = 0.5
+    birth_exclusion_m: float = 0.8
     confirm_hits: int = 3
+    ghost_ratio: float = 1.0
     tentative_timeout_s: float = 0.3
     coast_timeout_s: float = 1.0
     output_tentative: bool = False

@@ -42,6 +42,9 @@ class Track:
     observed_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     scale_version: tuple[float, ...] = ()
     active: NDArray[np.int8] | None = None  # QP active bounds of the last fit (warm start)
+    seen_by: set[str] = field(default_factory=set)  # devices that detected it while tentative
+    support: int = 0  # detections while tentative
+    contradictions: int = 0  # ticks a device that should have seen it did not
 
     def unseen_for(self, t_s: float) -> float:
         return t_s - self.last_seen_s

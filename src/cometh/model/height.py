@@ -145,6 +145,8 @@ def _combine(
         return HeightEstimate(float("nan"), per_bone, ())
     med = float(np.median(list(ok.values())))
     used = tuple(n for n, h in ok.items() if abs(h - med) <= rel_tol * med)
+    if not used:  # two estimates far apart: keep the one nearer the median
+        used = (min(ok, key=lambda n: abs(ok[n] - med)),)
     height = float(np.mean([ok[n] for n in used]))
     scales: dict[str, float] = {}
     for n in ok:  # every plausible bone scales its segments, clipped around s_AVG

@@ -271,8 +271,8 @@ class Aggregator:
                     log.warning("body %d: update failed (%s); coasting", tr.id, exc)
         if leftovers and preds:  # a leftover on an existing body is not a new person
             cost = association_cost(np.stack([o.keypoints_m for o in leftovers]), np.stack(preds))
-            near = (cost <= cfg.birth_exclusion_m).any(axis=0)
-            leftovers = [o for o, n in zip(leftovers, near, strict=True) if not n]
+            near = np.asarray((cost <= cfg.birth_exclusion_m).any(axis=0), dtype=bool)
+            leftovers = [o for o, n in zip(leftovers, near.tolist(), strict=True) if not n]
         self._create_tracks(leftovers, t)
         self._life_cycle(t)
         self._last_frame = self._output(t)

@@ -68,10 +68,13 @@ def test_bad_height_is_a_clean_error(capsys: pytest.CaptureFixture[str]) -> None
 
 def test_console_script_demo() -> None:
     res = subprocess.run(
-        [sys.executable, "-m", "cometh.cli.main", "demo"],
+        [sys.executable, "-m", "cometh.cli.main", "demo", "--seconds", "4", "--people", "2"],
         capture_output=True,
         text=True,
         check=False,
     )
     assert res.returncode == 0, res.stderr
-    assert "cometh" in res.stdout
+    lines = {ln.split()[0]: ln.split() for ln in res.stdout.splitlines() if ln.strip()}
+    assert "COMETH" in lines and "average" in lines
+    hota = float(lines["COMETH"][1])
+    assert 0.0 < hota <= 100.0

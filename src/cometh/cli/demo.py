@@ -1,54 +1,67 @@
 """``cometh demo``: the main job on an embedded default, needing no file.
 
-Until the fuser lands this demonstrates the body model: it builds people of three
-statures, poses them, measures forward kinematics and Jacobian speed, and recovers
-their stature from noisy, incomplete keypoints.
+Simulates a default scene (3 people, 5 RGB-D cameras, 20 s, the ``panoptic`` error
+model), fuses it with COMETH, and scores it against the truth next to the plain average
+of each person's views (associated by the simulator's truth labels: perfect association,
+no body model).
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cometh.model import BodyModel, estimate_height
+from cometh.cli._progress import progress
+from cometh.eval.api import EvaluationResult
+from cometh.eval.compare import compare_on_scene
+from cometh.io import write_tracks
+from cometh.sim import load_config, simulate
 
 
 def register(sub: Any) -> None:
-    p = sub.add_parser("demo", help="run the main job on an embedded default", description=__doc__)
+    p = sub.add_parser("demo", help="simulate, fuse and score a default scene", description=__doc__)
+    p.add_argument("--people", type=int, default=3, help="people (default 3)")
+    p.add_argument("--cameras", type=int, default=5, help="cameras (default 5)")
+    p.add_argument("--seconds", type=float, default=20.0, help="duration (default 20)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", type=Path, help="keep the scene and tracks in this directory")
     p.set_defaults(func=_demo)
 
 
+def _row(name: str, r: EvaluationResult, complete: float) -> str:
+    h = r.hota
+    return (
+        f"{name:<22} {100 * h.hota:6.1f} {100 * h.deta:6.1f} {100 * h.assa:6.1f} "
+        f"{100 * h.loca:6.1f} {100 * r.pose.mpjpe_m:8.2f} {r.clear.idsw:5d} {100 * complete:9.1f}"
+    )
+
+
 def _demo(args: argparse.Namespace) -> int:
-    rng = np.random.default_rng(args.seed)
-    print("cometh body model: 49 DOFs, 24 segments (Pinocchio)")
-    print(f"{'stature':>8} {'pelvis z':>9} {'FK+J 12 kp':>11} {'height from noisy kp':>21}")
-    for height in (1.55, 1.75, 1.95):
-        body = BodyModel(height)
-        ls = body.landmark_set("body12")
-        q = body.neutral()
-        n = 300
-        t0 = time.perf_counter()
-        for _ in range(n):
-            body.fk(q, ls, jacobians=True)
-        us = (time.perf_counter() - t0) / n * 1e6
-        frames = []
-        for _ in range(60):  # random everyday poses, 2 cm noise, 30 % of keypoints missing
-            angles = {
-                "hip_flexion_l": rng.uniform(-0.3, 1.2),
-                "knee_flexion_l": rng.uniform(0, 1.5),
-                "elbow_flexion_r": rng.uniform(0, 2.0),
-                "shoulder_flexion_l": rng.uniform(0, 2.0),
-            }
-            kp = body.landmarks(body.configuration(yaw_rad=rng.uniform(-3, 3), angles=angles), ls)
-            kp += rng.normal(scale=0.02, size=kp.shape)
-            kp[rng.random(len(kp)) < 0.3] = np.nan
-            frames.append(kp)
-        est = estimate_height(np.array(frames), "body12")
-        print(f"{height:8.2f} {q[2]:9.3f} {us:9.1f}us {est.height_m:14.3f} m "
-              f"({len(est.used)} bones)")  # fmt: skip
-    print("next: `cometh model info`, `cometh model pose --layout coco17`, `make test`")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = args.out or Path(tmp)
+        over = {"people": args.people, "cameras": args.cameras, "seconds": args.seconds}
+        t0 = time.monotonic()
+        summary = simulate(load_config(None, "panoptic", over), args.seed, out,
+                           progress=lambda it, n, label: progress(it, n, label))  # fmt: skip
+        print(f"simulated {args.people} people, {args.cameras} cameras, {args.seconds:g} s: "
+              f"{summary.messages} messages ({time.monotonic() - t0:.1f} s)")  # fmt: skip
+        t1 = time.monotonic()
+        cmp = compare_on_scene(out, show_progress=True)
+        lat = cmp.latencies_s * 1e3
+        print(f"fused {len(cmp.frames)} ticks in {time.monotonic() - t1:.1f} s; step latency "
+              f"p50 {np.median(lat):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms")  # fmt: skip
+        if args.out:
+            write_tracks(out / "tracks.jsonl", cmp.frames)
+    print()
+    print(f"{'method':<22} {'HOTA':>6} {'DetA':>6} {'AssA':>6} {'LocA':>6} {'MPJPE cm':>8} "
+          f"{'IDSW':>5} {'complete%':>9}")  # fmt: skip
+    print(_row("COMETH", cmp.cometh, cmp.cometh_complete))
+    print(_row("average of views*", cmp.average, cmp.average_complete))
+    print("* perfect association from the simulator's truth labels, no body model; standard HOTA")
+    print("  (zero distance 1 m); MPJPE over matched bodies and the keypoints each one gives.")
     return 0

@@ -14,15 +14,21 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from cometh.cli._progress import progress
 from cometh.errors import ConfigError
 from cometh.fusion import Aggregator, FusionConfig
-from cometh.io import Message, TrackWriter, read_measurements
+from cometh.io import Frame, Message, TrackWriter, read_measurements
 from cometh.layouts import LAYOUTS
+
+
+class FrameSink(Protocol):
+    """Anything frames can be written to (a :class:`~cometh.io.TrackWriter`, a list holder)."""
+
+    def write(self, frame: Frame) -> None: ...
 
 
 def register(sub: Any) -> None:
@@ -42,7 +48,7 @@ def register(sub: Any) -> None:
 
 def run_fuse(
     messages: list[Message], agg: Aggregator, rate_hz: float, lookahead_s: float = 0.25,
-    out: TrackWriter | None = None, show_progress: bool = False,
+    out: FrameSink | None = None, show_progress: bool = False,
 ) -> list[float]:  # fmt: skip
     """Drive ``agg`` over ``messages`` (arrival order) at ``k / rate_hz``; returns the
     per-tick step latencies in seconds and writes each frame to ``out``."""

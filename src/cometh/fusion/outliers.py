@@ -52,7 +52,8 @@ def remove_outliers(
     removed: list[int] = []
     far = np.zeros(len(x))
     if predicted_m is not None:
-        far = np.linalg.norm(x - np.asarray(predicted_m, dtype=float), axis=1)
+        d = x - np.asarray(predicted_m, dtype=float)
+        far = np.sqrt(np.einsum("kc,kc->k", d, d))
         far = np.where(np.isfinite(far), far, 0.0)
         if gate_m is not None:
             for g in np.flatnonzero(far > gate_m):
@@ -63,16 +64,18 @@ def remove_outliers(
         ib = np.array([bn[1] for bn in bones])
         length = np.array([bn[2] for bn in bones])
         tol = np.maximum(rel * length, abs_m)
+        n = len(x)
+        ends = np.concatenate([ia, ib])
         while True:
-            measured = np.linalg.norm(x[ia] - x[ib], axis=1)
-            bad = np.isfinite(measured) & (np.abs(measured - length) > tol)
+            d = x[ia] - x[ib]
+            err = np.abs(np.sqrt(np.einsum("mc,mc->m", d, d)) - length)  # NaN if an end is gone
+            bad = err > tol
             if not bad.any():
                 break
-            good = np.isfinite(measured) & ~bad
-            n = len(x)
-            n_bad = np.bincount(ia[bad], minlength=n) + np.bincount(ib[bad], minlength=n)
-            n_good = np.bincount(ia[good], minlength=n) + np.bincount(ib[good], minlength=n)
-            score = np.where(n_bad > 0, (n_bad - n_good).astype(float), -np.inf)
+            good = err <= tol
+            votes = np.bincount(ends, weights=np.tile(bad.astype(float) - good, 2), minlength=n)
+            involved = np.bincount(ends, weights=np.tile(bad.astype(float), 2), minlength=n) > 0
+            score = np.where(involved, votes, -np.inf)
             worst = np.flatnonzero(score == score.max())
             k = int(worst[np.argmax(far[worst])])
             x[k] = np.nan

@@ -350,6 +350,7 @@ class Aggregator:
             velocity_scale=cfg.velocity_limit_scale,
             max_iterations=cfg.ik_max_iterations, tolerance_m=cfg.ik_tolerance_m, warm=tr.active,
             start_kinematics=kin if tr.scale_version == scale_before else None,
+            model_stop=cfg.ik_model_stop,
         )  # fmt: skip
         tr.active = ik.active
         z = tr.body.difference(tr.q, ik.q)

@@ -71,6 +71,8 @@ class FusionConfig:
         ik_max_iterations: iteration cap (100, paper).
         ik_tolerance_m: the squared residual has converged when an iteration lowers the
             weighted RMS keypoint residual by less than this (m).
+        ik_model_stop: also stop when the reached residual matches the linearised model's
+            prediction to within ``ik_tolerance_m`` (one QP per tick in most ticks).
         damping: Λ = damping · I on the step ``dq`` (1.0 in the paper).
         ik_prior: weight (1/rad²) of a prior ``‖q − q_pred‖²`` centred on the Kalman
             prediction; keeps weakly observed DOFs (e.g. a hip's rotation with a straight
@@ -120,6 +122,7 @@ class FusionConfig:
     swap_margin: float = 0.7
     ik_max_iterations: int = 100
     ik_tolerance_m: float = 0.001
+    ik_model_stop: bool = True
     damping: float = 1.0
     ik_prior: float = 0.0
     gamma: float = 1.0

@@ -181,6 +181,7 @@ def solve_ik(
     tolerance_m: float = 1e-3,
     warm: NDArray[np.int8] | None = None,
     start_kinematics: Kinematics | None = None,
+    model_stop: bool = True,
 ) -> IKResult:
     """Iterate the QP from ``q0`` until the weighted squared residual converges.
 
@@ -190,11 +191,15 @@ def solve_ik(
         weights: (n,) total weight of each landmark (positive).
         dt_s: real time since the last fit (velocity limits), or ``None``.
         prior: weight of the prior on the total displacement (see :func:`build_qp`).
-        tolerance_m: stop when an iteration lowers the weighted RMS keypoint residual
-            ``sqrt(Σ W_k‖r_k‖² / Σ W_k)`` by less than this (m).
+        tolerance_m: converged when an iteration lowers the weighted RMS keypoint residual
+            ``sqrt(Σ W_k‖r_k‖² / Σ W_k)`` by less than this (m), or when the residual it
+            reached matches the linearised model's prediction to within this (then the
+            point minimises the true cost in the box and a further step would not move).
         warm: active bounds of a previous fit, to seed the QP solver.
         start_kinematics: positions and Jacobians of ``landmarks`` at ``q0`` when the
             caller has them already.
+        model_stop: allow the model-agreement stop (see ``tolerance_m``) when ``dt_s`` is
+            given; a first fit from a rough guess always iterates on the residual alone.
     """
     q = np.asarray(q0, dtype=float).copy()
     T = np.asarray(targets_m, dtype=float)
@@ -230,6 +235,8 @@ def solve_ik(
         q_new = body.integrate(q, dq)
         r_new = T - body.landmarks(q_new, landmarks)
         fit_new = float(np.sum(w * np.sum(r_new * r_new, axis=1)))
+        r_model = r - J @ dq  # the residual the linearised model predicted
+        fit_model = float(np.sum(w * np.sum(r_model * r_model, axis=1)))
         taken = dq_taken + dq
         cost_new = fit_new + prior * float(taken @ taken)
         it += 1
@@ -240,7 +247,11 @@ def solve_ik(
         q, r, dq_taken = q_new, r_new, taken
         cost, fit = cost_new, fit_new
         rms_gain = np.sqrt(max(fit + gain, 0.0) / wsum) - np.sqrt(max(fit, 0.0) / wsum)
-        if rms_gain <= tolerance_m or not np.any(dq):
+        # The model was exact to within the tolerance: the new point already minimises the
+        # true cost in the box, and another step would not move it.
+        model_gap = abs(np.sqrt(max(fit, 0.0) / wsum) - np.sqrt(max(fit_model, 0.0) / wsum))
+        exact = model_stop and dt_s is not None and model_gap <= tolerance_m
+        if rms_gain <= tolerance_m or exact or not np.any(dq):
             converged = True
             break
         if it < max_iterations:  # linearise again only when another step will be taken

@@ -105,7 +105,9 @@ def as_unit_floats(v: Any, n: int, ctx: Ctx, field: str) -> NDArray[np.float64]:
 
 def points_to_json(points: NDArray[np.floating]) -> list[list[float] | None]:
     """(n, 3) array -> list of ``[x, y, z]``, ``None`` where any coordinate is NaN."""
-    return [None if np.isnan(p).any() else [float(c) for c in p] for p in np.asarray(points)]
+    a = np.asarray(points, dtype=float)
+    missing = np.isnan(a).any(axis=1).tolist()
+    return [None if m else row for row, m in zip(a.tolist(), missing, strict=True)]
 
 
 def iter_jsonl(

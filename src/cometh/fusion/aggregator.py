@@ -312,13 +312,13 @@ class Aggregator:
             self.stats.swaps_corrected += sum(s != "none" for s in sw.swaps)
             x = sw.keypoints_m
         bones = [(a, b, p * tr.body.height_m) for a, b, p, _ in self._bones]
-        x, removed = remove_outliers_batch(
+        res = remove_outliers_batch(
             x, bones, rel=cfg.bone_tolerance, abs_m=cfg.bone_tolerance_m,
             predicted_m=pred if confirmed else None,
             gate_m=cfg.keypoint_gate_m if confirmed else None,
         )  # fmt: skip
-        self.stats.keypoints_removed += removed
-        return x
+        self.stats.keypoints_removed += int(res.removed.sum())
+        return res.keypoints_m
 
     def _update_track(self, tr: Track, dets: list[_Obs], kin: Kinematics, t: float) -> None:
         cfg = self.config

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["OutlierResult", "remove_outliers", "remove_outliers_batch"]
+__all__ = ["OutlierBatch", "OutlierResult", "remove_outliers", "remove_outliers_batch"]
 
 
 @dataclass(frozen=True)
@@ -28,6 +28,14 @@ class OutlierResult:
 
     keypoints_m: NDArray[np.float64]
     removed: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class OutlierBatch:
+    """Cleaned detections (D, K, 3) and a (D, K) mask of the keypoints removed."""
+
+    keypoints_m: NDArray[np.float64]
+    removed: NDArray[np.bool_]
 
 
 def remove_outliers(
@@ -48,39 +56,11 @@ def remove_outliers(
         predicted_m: (K, 3) predicted pose of the body, or ``None``.
         gate_m: prediction gate, or ``None`` to skip that test.
     """
-    x = np.array(keypoints_m, dtype=float)
-    removed: list[int] = []
-    far = np.zeros(len(x))
-    if predicted_m is not None:
-        d = x - np.asarray(predicted_m, dtype=float)
-        far = np.sqrt(np.einsum("kc,kc->k", d, d))
-        far = np.where(np.isfinite(far), far, 0.0)
-        if gate_m is not None:
-            for g in np.flatnonzero(far > gate_m):
-                x[g] = np.nan
-                removed.append(int(g))
-    if bones:
-        ia = np.array([bn[0] for bn in bones])
-        ib = np.array([bn[1] for bn in bones])
-        length = np.array([bn[2] for bn in bones])
-        tol = np.maximum(rel * length, abs_m)
-        n = len(x)
-        ends = np.concatenate([ia, ib])
-        while True:
-            d = x[ia] - x[ib]
-            err = np.abs(np.sqrt(np.einsum("mc,mc->m", d, d)) - length)  # NaN if an end is gone
-            bad = err > tol
-            if not bad.any():
-                break
-            good = err <= tol
-            votes = np.bincount(ends, weights=np.tile(bad.astype(float) - good, 2), minlength=n)
-            involved = np.bincount(ends, weights=np.tile(bad.astype(float), 2), minlength=n) > 0
-            score = np.where(involved, votes, -np.inf)
-            worst = np.flatnonzero(score == score.max())
-            k = int(worst[np.argmax(far[worst])])
-            x[k] = np.nan
-            removed.append(k)
-    return OutlierResult(x, tuple(removed))
+    res = remove_outliers_batch(
+        np.asarray(keypoints_m, dtype=float)[None], bones, rel=rel, abs_m=abs_m,
+        predicted_m=predicted_m, gate_m=gate_m,
+    )  # fmt: skip
+    return OutlierResult(res.keypoints_m[0], tuple(int(k) for k in np.flatnonzero(res.removed[0])))
 
 
 def remove_outliers_batch(
@@ -91,33 +71,46 @@ def remove_outliers_batch(
     abs_m: float,
     predicted_m: NDArray[np.floating] | None = None,
     gate_m: float | None = None,
-) -> tuple[NDArray[np.float64], int]:
-    """:func:`remove_outliers` for D detections (D, K, 3) of one body.
+) -> OutlierBatch:
+    """:func:`remove_outliers` for D detections (D, K, 3) of one body, all at once.
 
-    The common case, no implausible bone, is decided for all detections at once; only
-    detections with an implausible bone go through the one-by-one removal.
-
-    Returns:
-        The cleaned detections (D, K, 3) and the number of keypoints removed.
+    Each round removes, in every detection that still has an implausible bone, the
+    keypoint of highest score ``#implausible − #plausible`` bones among those in an
+    implausible bone (ties: the farthest from the prediction); rounds repeat until no
+    bone is implausible. The scores are one matrix product with the bone incidence.
     """
     x = np.array(keypoints_m, dtype=float)
-    removed = 0
-    if predicted_m is not None and gate_m is not None:
+    n_det, n_kp = x.shape[:2]
+    removed = np.zeros((n_det, n_kp), dtype=bool)
+    far = np.zeros((n_det, n_kp))
+    if predicted_m is not None:
         diff = x - np.asarray(predicted_m, dtype=float)
-        far = np.sqrt(np.einsum("dkc,dkc->dk", diff, diff)) > gate_m  # NaN compares False
-        removed += int(far.sum())
-        x[far] = np.nan
+        far = np.sqrt(np.einsum("dkc,dkc->dk", diff, diff))
+        if gate_m is not None:
+            gated = far > gate_m  # NaN compares False
+            removed |= gated
+            x[gated] = np.nan
+        far = np.clip(np.where(np.isfinite(far), far, 0.0), 0.0, 100.0)
     if not bones:
-        return x, removed
+        return OutlierBatch(x, removed)
     ia = np.array([b[0] for b in bones])
     ib = np.array([b[1] for b in bones])
     length = np.array([b[2] for b in bones])
     tol = np.maximum(rel * length, abs_m)
-    diff = x[:, ia] - x[:, ib]
-    measured = np.sqrt(np.einsum("dmc,dmc->dm", diff, diff))
-    suspect = np.flatnonzero((np.abs(measured - length) > tol).any(axis=1))
-    for d in suspect:
-        res = remove_outliers(x[d], bones, rel=rel, abs_m=abs_m, predicted_m=predicted_m)
-        x[d] = res.keypoints_m
-        removed += len(res.removed)
-    return x, removed
+    incidence = np.zeros((len(bones), n_kp))
+    np.add.at(incidence, (np.arange(len(bones)), ia), 1.0)
+    np.add.at(incidence, (np.arange(len(bones)), ib), 1.0)
+    for _ in range(n_kp):
+        diff = x[:, ia] - x[:, ib]
+        err = np.abs(np.sqrt(np.einsum("dmc,dmc->dm", diff, diff)) - length)  # NaN: an end gone
+        bad = err > tol
+        rows = np.flatnonzero(bad.any(axis=1))
+        if rows.size == 0:
+            break
+        b = bad[rows].astype(float)
+        votes = (b - (err[rows] <= tol)) @ incidence + 1e-3 * far[rows]
+        score = np.where(b @ incidence > 0, votes, -np.inf)
+        worst = np.argmax(score, axis=1)
+        x[rows, worst] = np.nan
+        removed[rows, worst] = True
+    return OutlierBatch(x, removed)

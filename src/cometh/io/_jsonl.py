@@ -16,7 +16,8 @@ from typing import IO, Any, Literal, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from cometh.errors import FormatError
+from cometh.errors import FormatError, LayoutError
+from cometh.layouts import Layout, get_layout
 
 T = TypeVar("T")
 _W = TypeVar("_W", bound="JsonlWriter")
@@ -69,6 +70,15 @@ def as_str(v: Any, ctx: Ctx, field: str) -> str:
     if not isinstance(v, str) or not v:
         raise ctx.error(field, f"expected a non-empty string, got {json.dumps(v)[:40]}")
     return v
+
+
+def as_layout(v: Any, ctx: Ctx, field: str) -> Layout:
+    """A registered layout name -> its :class:`~cometh.layouts.Layout`."""
+    name = as_str(v, ctx, field)
+    try:
+        return get_layout(name)
+    except LayoutError as exc:
+        raise ctx.error(field, str(exc)) from None
 
 
 def as_list(v: Any, ctx: Ctx, field: str) -> list[Any]:

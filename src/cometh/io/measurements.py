@@ -19,12 +19,12 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cometh.errors import LayoutError
 from cometh.io._jsonl import (
     Ctx,
     JsonlWriter,
     OnError,
     as_float,
+    as_layout,
     as_list,
     as_points,
     as_str,
@@ -33,7 +33,6 @@ from cometh.io._jsonl import (
     iter_jsonl,
     points_to_json,
 )
-from cometh.layouts import get_layout
 
 __all__ = [
     "Detection",
@@ -98,11 +97,7 @@ def parse_message(obj: Any, ctx: Ctx | None = None) -> Message:
     ctx = ctx or Ctx("<message>", None)
     device = as_str(get(obj, "device", ctx), ctx, "device")
     timestamp = as_float(get(obj, "timestamp", ctx), ctx, "timestamp")
-    layout_name = as_str(get(obj, "layout", ctx), ctx, "layout")
-    try:
-        layout = get_layout(layout_name)
-    except LayoutError as exc:
-        raise ctx.error("layout", str(exc)) from None
+    layout = as_layout(get(obj, "layout", ctx), ctx, "layout")
     dets = []
     for j, d in enumerate(as_list(get(obj, "detections", ctx), ctx, "detections")):
         f = f"detections[{j}]"

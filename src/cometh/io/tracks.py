@@ -20,21 +20,19 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cometh.errors import LayoutError
 from cometh.io._jsonl import (
     Ctx,
     JsonlWriter,
     OnError,
     as_float,
+    as_layout,
     as_list,
     as_points,
-    as_str,
     as_unit_floats,
     get,
     iter_jsonl,
     points_to_json,
 )
-from cometh.layouts import get_layout
 
 __all__ = ["Body", "Frame", "TrackWriter", "parse_frame", "read_tracks", "write_tracks"]
 
@@ -97,11 +95,7 @@ def parse_frame(obj: Any, ctx: Ctx | None = None) -> Frame:
     """
     ctx = ctx or Ctx("<frame>", None)
     timestamp = as_float(get(obj, "timestamp", ctx), ctx, "timestamp")
-    layout_name = as_str(get(obj, "layout", ctx), ctx, "layout")
-    try:
-        layout = get_layout(layout_name)
-    except LayoutError as exc:
-        raise ctx.error("layout", str(exc)) from None
+    layout = as_layout(get(obj, "layout", ctx), ctx, "layout")
     bodies: list[Body] = []
     seen: set[int] = set()
     for j, b in enumerate(as_list(get(obj, "bodies", ctx), ctx, "bodies")):

@@ -204,3 +204,21 @@ def test_a_ghost_seen_by_one_camera_is_not_confirmed() -> None:
                 agg.add(Message(dev.id, t, "body12", dets))
             frame = agg.step(t)
         assert len(frame.bodies) == (0 if only_one else 1)
+
+
+def test_in_memory_messages_are_checked_too(caplog: pytest.LogCaptureFixture) -> None:
+    from cometh.io import Detection, Message
+
+    agg = Aggregator()
+    bad_shape = Message("cam0", 0.0, "body12", [Detection(np.zeros((5, 3)))])
+    bad_inf = Message("cam0", 0.0, "body12", [Detection(np.full((12, 3), np.inf))])
+    bad_layout = Message("cam0", 0.0, "smpl24", [])
+    bad_conf = Message("cam0", 0.0, "body12", [Detection(np.zeros((12, 3)), np.ones(3))])
+    with caplog.at_level(logging.WARNING, logger="cometh.fusion"):
+        for m in (bad_shape, bad_inf, bad_layout, bad_conf):
+            assert agg.add(m) is False
+    assert "shape (5, 3)" in caplog.text and "valid layouts" in caplog.text
+    nan_kp = np.zeros((12, 3))
+    nan_kp[:6] = np.nan  # NaN means missing: the message is usable
+    assert agg.add(Message("cam0", 0.0, "body12", [Detection(nan_kp)])) is True
+    agg.step(0.0)

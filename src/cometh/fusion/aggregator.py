@@ -151,6 +151,9 @@ class Aggregator:
             return self._reject(f"malformed message: {exc}")
         if not isinstance(msg, Message) or not math.isfinite(msg.timestamp):
             return self._reject("not a message with a finite timestamp")
+        problem = _message_problem(msg)
+        if problem:
+            return self._reject(f"message of {msg.device!r} at {msg.timestamp}: {problem}")
         if self.rig is not None and self.rig.get(msg.device) is None:
             if msg.device not in self._unknown_devices:
                 self._unknown_devices.add(msg.device)
@@ -273,7 +276,10 @@ class Aggregator:
             cost = association_cost(np.stack([o.keypoints_m for o in leftovers]), np.stack(preds))
             near = np.asarray((cost <= cfg.birth_exclusion_m).any(axis=0), dtype=bool)
             leftovers = [o for o, n in zip(leftovers, near.tolist(), strict=True) if not n]
-        self._create_tracks(leftovers, t)
+        try:
+            self._create_tracks(leftovers, t)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            log.warning("new bodies at %.3f s not created (%s)", t, exc)
         self._life_cycle(t)
         self._last_frame = self._output(t)
         return self._last_frame
@@ -479,6 +485,23 @@ class Aggregator:
                 )
             )
         return Frame(t, self.out_layout.name, bodies)
+
+
+def _message_problem(msg: Message) -> str:
+    """Why an in-memory :class:`Message` (not parsed from JSON) cannot be used, or ''."""
+    try:
+        n = len(get_layout(msg.layout))
+    except CometError as exc:
+        return str(exc)
+    for j, det in enumerate(msg.detections):
+        kp = np.asarray(det.keypoints_m)
+        if kp.shape != (n, 3):
+            return f"detection {j} has keypoints of shape {kp.shape}, layout needs ({n}, 3)"
+        if np.isinf(kp).any():
+            return f"detection {j} has infinite coordinates"
+        if det.confidence is not None and np.asarray(det.confidence).shape != (n,):
+            return f"detection {j} has {np.size(det.confidence)} confidences, layout needs {n}"
+    return ""
 
 
 def _in_view(dev: Device, point_m: NDArray[np.float64], range_scale: float) -> bool:

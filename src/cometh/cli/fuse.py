@@ -18,6 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from cometh.baselines import METHODS, Fuser, make_fuser
 from cometh.cli._progress import progress
 from cometh.errors import ConfigError
 from cometh.fusion import Aggregator, FusionConfig
@@ -43,11 +44,13 @@ def register(sub: Any) -> None:
     p.add_argument("--out", type=Path, required=True, help="tracks.jsonl to write")
     p.add_argument("--stats", action="store_true", help="print latency percentiles and counts")
     p.add_argument("--lookahead", type=float, default=0.25, help="s of messages read ahead")
+    p.add_argument("--method", default="cometh", choices=METHODS,
+                   help="fuser: cometh (default) or a baseline (docs/baselines.md)")  # fmt: skip
     p.set_defaults(func=_fuse)
 
 
 def run_fuse(
-    messages: list[Message], agg: Aggregator, rate_hz: float, lookahead_s: float = 0.25,
+    messages: list[Message], agg: Fuser, rate_hz: float, lookahead_s: float = 0.25,
     out: FrameSink | None = None, show_progress: bool = False,
 ) -> list[float]:  # fmt: skip
     """Drive ``agg`` over ``messages`` (arrival order) at ``k / rate_hz``; returns the
@@ -78,14 +81,21 @@ def run_fuse(
 def _fuse(args: argparse.Namespace) -> int:
     if args.rate <= 0:
         raise ConfigError(f"--rate must be positive, got {args.rate}")
-    config = FusionConfig.load(args.config) if args.config else FusionConfig()
-    config = config.replace(layout=args.layout)
-    agg = Aggregator(rig=args.rig, config=config)
+    agg: Fuser
+    if args.method == "cometh":
+        config = FusionConfig.load(args.config) if args.config else FusionConfig()
+        agg = make_fuser("cometh", args.rig, config, layout=args.layout)
+    else:
+        try:
+            extra = json.loads(args.config.read_text(encoding="utf-8")) if args.config else None
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"cannot read config {args.config}: {exc}") from None
+        agg = make_fuser(args.method, args.rig, extra, layout=args.layout)
     messages = list(read_measurements(args.measurements, on_error="skip"))
     with TrackWriter(args.out) as out:
         lat = run_fuse(messages, agg, args.rate, args.lookahead, out, show_progress=True)
     print(f"fused {len(messages)} messages into {len(lat)} frames -> {args.out}")
-    if args.stats and lat:
+    if args.stats and lat and isinstance(agg, Aggregator):
         ms = np.array(lat) * 1e3
         s = agg.stats
         print(json.dumps({

@@ -27,13 +27,15 @@ from numpy.typing import NDArray
 from cometh.errors import CometError, ConfigError
 from cometh.fusion.association import assign, association_cost, group_detections
 from cometh.fusion.config import FusionConfig
+from cometh.fusion.geometry import in_view, initial_configuration
 from cometh.fusion.ik import solve_ik
 from cometh.fusion.kalman import initial_state, predict, update
 from cometh.fusion.outliers import remove_outliers_batch
+from cometh.fusion.preprocess import Observation, message_problem, preprocess_message
 from cometh.fusion.swap import correct_swaps, swap_permutations
 from cometh.fusion.sync import MeasurementQueue, SyncStats
 from cometh.fusion.track import Track, TrackStatus
-from cometh.io import Body, Device, Frame, Message, Rig, load_rig, parse_message, parse_rig
+from cometh.io import Body, Frame, Message, Rig, load_rig, parse_message, parse_rig
 from cometh.layouts import Layout, get_layout
 from cometh.model import BodyModel, HeightEstimator, Kinematics, LandmarkSet, estimate_height
 
@@ -57,15 +59,6 @@ class AggregatorStats:
     bodies_deleted: int = 0
     ticks: int = 0
     sync: SyncStats = field(default_factory=SyncStats)
-
-
-@dataclass
-class _Obs:
-    """One pre-processed detection in the internal landmark space."""
-
-    device: str
-    keypoints_m: NDArray[np.float64]  # (N, 3)
-    weights: NDArray[np.float64]  # (N,), 0 where missing
 
 
 class Aggregator:
@@ -151,7 +144,7 @@ class Aggregator:
             return self._reject(f"malformed message: {exc}")
         if not isinstance(msg, Message) or not math.isfinite(msg.timestamp):
             return self._reject("not a message with a finite timestamp")
-        problem = _message_problem(msg)
+        problem = message_problem(msg)
         if problem:
             return self._reject(f"message of {msg.device!r} at {msg.timestamp}: {problem}")
         if self.rig is not None and self.rig.get(msg.device) is None:
@@ -181,43 +174,6 @@ class Aggregator:
         log.warning("message rejected: %s", reason)
         return False
 
-    def _preprocess(self, msg: Message) -> list[_Obs]:
-        """Range, confidence and minimum-keypoint filters; noise weights (paper 3.1)."""
-        cfg = self.config
-        if not msg.detections:
-            return []
-        dev = self.rig.get(msg.device) if self.rig is not None else None
-        idx = self._maps[msg.layout]
-        kp = np.stack([d.keypoints_m for d in msg.detections])  # (D, K, 3)
-        conf = np.stack([
-            d.confidence if d.confidence is not None else np.ones(kp.shape[1])
-            for d in msg.detections
-        ])  # fmt: skip
-        ok = np.isfinite(kp).all(axis=2) & (conf >= cfg.min_confidence) & (conf > 0)
-        dist = np.zeros(conf.shape)
-        if dev is not None:
-            diff = kp - dev.position_m
-            dist = np.sqrt(np.einsum("dkc,dkc->dk", diff, diff))
-            limit = dev.max_range_m if dev.max_range_m is not None else cfg.max_range_m
-            limit *= cfg.range_scale
-            ok &= dist <= limit  # NaN compares False
-        if cfg.weighting == "identity":
-            weight = ok.astype(float)
-        else:
-            sigma = cfg.noise_sigma0_m + cfg.noise_k_per_m * np.where(ok, dist, 0.0) ** 2
-            weight = np.where(ok, conf / sigma**2, 0.0)
-        enough = ok.sum(axis=1) >= max(cfg.min_keypoints, 1)
-        self.stats.detections_dropped += int((~enough).sum())
-        out = []
-        n = len(self._names)
-        for d in np.flatnonzero(enough):
-            x = np.full((n, 3), np.nan)
-            w = np.zeros(n)
-            x[idx[ok[d]]] = kp[d, ok[d]]
-            w[idx] = weight[d]
-            out.append(_Obs(msg.device, x, w))
-        return out
-
     # ---------------------------------------------------------------------- step
     def step(self, t: float) -> Frame:
         """Fuse what is synchronised at time ``t`` (s) and return the bodies at ``t``.
@@ -235,7 +191,12 @@ class Aggregator:
         self.stats.ticks += 1
         cfg = self.config
         ready = self._queue.pop_ready(t)
-        obs = [o for m in ready for o in self._preprocess(m)]
+        obs = []
+        for m in ready:
+            dev = self.rig.get(m.device) if self.rig is not None else None
+            pre = preprocess_message(m, dev, cfg, self._maps[m.layout], len(self._names))
+            self.stats.detections_dropped += pre.dropped
+            obs.extend(pre.observations)
         # Predict every body to t; the kinematics there also start each IK fit.
         kins: list[Kinematics] = []
         for tr in self._tracks:
@@ -247,8 +208,8 @@ class Aggregator:
             tr.kf, tr.q, tr.t_s = type(kf)(x, kf.P), q_pred, t
             kins.append(tr.body.fk(q_pred, self._lset, jacobians=True))
         preds = [k.positions_m for k in kins]
-        assigned: dict[int, list[_Obs]] = {}
-        leftovers: list[_Obs] = []
+        assigned: dict[int, list[Observation]] = {}
+        leftovers: list[Observation] = []
         perms = swap_permutations(self._names)
         full = perms.get("full")
         for device in sorted({o.device for o in obs}):
@@ -285,7 +246,10 @@ class Aggregator:
         return self._last_frame
 
     def _corroborate(
-        self, assigned: dict[int, list[_Obs]], devices: set[str], preds: list[NDArray[np.float64]]
+        self,
+        assigned: dict[int, list[Observation]],
+        devices: set[str],
+        preds: list[NDArray[np.float64]],
     ) -> None:
         """Evidence for tentative bodies: a device that sent a message and whose view holds
         the body either saw it (support) or did not (a contradiction, as for a ghost that
@@ -304,7 +268,7 @@ class Aggregator:
             centre = preds[b][ok].mean(axis=0)
             for dev_id in devices - saw:
                 dev = self.rig.get(dev_id)
-                if dev is not None and _in_view(dev, centre, self.config.range_scale):
+                if dev is not None and in_view(dev, centre, self.config.range_scale):
                     tr.contradictions += 1
 
     def _clean(
@@ -326,7 +290,7 @@ class Aggregator:
         self.stats.keypoints_removed += int(res.removed.sum())
         return res.keypoints_m
 
-    def _update_track(self, tr: Track, dets: list[_Obs], kin: Kinematics, t: float) -> None:
+    def _update_track(self, tr: Track, dets: list[Observation], kin: Kinematics, t: float) -> None:
         cfg = self.config
         pred = kin.positions_m
         x = self._clean(tr, np.stack([o.keypoints_m for o in dets]), pred)
@@ -384,7 +348,7 @@ class Aggregator:
         tr.body.set_segment_scales(scales)
 
     # ------------------------------------------------------------ births, deaths
-    def _create_tracks(self, leftovers: list[_Obs], t: float) -> None:
+    def _create_tracks(self, leftovers: list[Observation], t: float) -> None:
         cfg = self.config
         if not leftovers:
             return
@@ -485,61 +449,3 @@ class Aggregator:
                 )
             )
         return Frame(t, self.out_layout.name, bodies)
-
-
-def _message_problem(msg: Message) -> str:
-    """Why an in-memory :class:`Message` (not parsed from JSON) cannot be used, or ''."""
-    try:
-        n = len(get_layout(msg.layout))
-    except CometError as exc:
-        return str(exc)
-    for j, det in enumerate(msg.detections):
-        kp = np.asarray(det.keypoints_m)
-        if kp.shape != (n, 3):
-            return f"detection {j} has keypoints of shape {kp.shape}, layout needs ({n}, 3)"
-        if np.isinf(kp).any():
-            return f"detection {j} has infinite coordinates"
-        if det.confidence is not None and np.asarray(det.confidence).shape != (n,):
-            return f"detection {j} has {np.size(det.confidence)} confidences, layout needs {n}"
-    return ""
-
-
-def _in_view(dev: Device, point_m: NDArray[np.float64], range_scale: float) -> bool:
-    """Whether ``point_m`` projects inside the image of ``dev`` within its range."""
-    if dev.intrinsics is None:
-        return False
-    p = dev.to_camera(point_m)
-    if p[2] < 0.3:
-        return False
-    if dev.max_range_m is not None and float(np.linalg.norm(p)) > dev.max_range_m * range_scale:
-        return False
-    k = dev.intrinsics
-    u, v = k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy
-    return bool(0.0 <= u < k.width and 0.0 <= v < k.height)
-
-
-def initial_configuration(
-    body: BodyModel, keypoints_m: NDArray[np.floating], names: tuple[str, ...]
-) -> NDArray[np.float64]:
-    """A first guess of ``q`` from one skeleton: pelvis at the hip midpoint (or below the
-    keypoints' centroid), heading from the left-to-right hip or shoulder line."""
-    kp = dict(zip(names, np.asarray(keypoints_m, dtype=float), strict=True))
-
-    def have(n: str) -> bool:
-        return n in kp and bool(np.isfinite(kp[n]).all())
-
-    yaw = 0.0
-    for a, b in (("left_hip", "right_hip"), ("left_shoulder", "right_shoulder")):
-        if have(a) and have(b):
-            v = kp[a] - kp[b]
-            yaw = math.atan2(float(v[1]), float(v[0])) - math.pi / 2
-            break
-    neutral = body.neutral()
-    if have("left_hip") and have("right_hip"):
-        pos = 0.5 * (kp["left_hip"] + kp["right_hip"])
-    else:
-        pts = np.array([p for p in kp.values() if np.isfinite(p).all()])
-        ref = body.landmarks(neutral, [n for n in names if have(n)])
-        pos = pts.mean(axis=0) - ref.mean(axis=0) + neutral[:3]
-        pos[:2] = pts.mean(axis=0)[:2]
-    return body.configuration(position_m=pos, yaw_rad=yaw)

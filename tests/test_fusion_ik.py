@@ -51,10 +51,12 @@ def test_step_bounds_combine_barrier_and_velocity() -> None:
     q = body.neutral()
     i = body.dof_index("knee_flexion_l")
     q[i + 1] = body.upper_rad[i] - 0.01  # 0.01 rad below the upper limit
-    lo, hi = step_bounds(body, q, np.zeros(body.nv), 0.1, gamma=0.5, velocity_scale=1.0)
+    box = step_bounds(body, q, np.zeros(body.nv), 0.1, gamma=0.5, velocity_scale=1.0)
+    lo, hi = box.lower, box.upper
     assert hi[i] == pytest.approx(0.5 * 0.01)
     assert lo[i] == pytest.approx(body.velocity_lower[i] * 0.1)
-    lo2, hi2 = step_bounds(body, q, np.zeros(body.nv), None, gamma=1.0, velocity_scale=1.0)
+    box2 = step_bounds(body, q, np.zeros(body.nv), None, gamma=1.0, velocity_scale=1.0)
+    lo2, hi2 = box2.lower, box2.upper
     assert np.isinf(lo2[:6]).all() and hi2[i] == pytest.approx(0.01)
     assert np.all(lo <= 0) and np.all(hi >= 0)
 

@@ -30,7 +30,7 @@ from cometh.fusion.config import FusionConfig
 from cometh.fusion.geometry import in_view, initial_configuration
 from cometh.fusion.ik import solve_ik
 from cometh.fusion.kalman import initial_state, predict, update
-from cometh.fusion.outliers import remove_outliers_batch
+from cometh.fusion.outliers import BoneSet, remove_outliers_batch
 from cometh.fusion.preprocess import Observation, message_problem, preprocess_message
 from cometh.fusion.swap import correct_swaps, swap_permutations
 from cometh.fusion.sync import MeasurementQueue, SyncStats
@@ -116,12 +116,17 @@ class Aggregator:
             for name in [*self._maps, layout.name]:
                 self._maps[name] = np.array([idx[n] for n in get_layout(name).keypoints])
             self._out_idx = self._maps[self.out_layout.name]
-            self._bones = [
-                (idx[a], idx[b], b_def.proportion, b_def.name)
-                for b_def in self._template.definition.bones
-                for a, b in b_def.pairs
-                if a in idx and b in idx
-            ]
+            # The model's rigid bones between internal landmarks, lengths per metre of
+            # stature (scaled by each body's height when used).
+            self._bones = BoneSet.build(
+                [
+                    (idx[a], idx[b], b_def.proportion)
+                    for b_def in self._template.definition.bones
+                    for a, b in b_def.pairs
+                    if a in idx and b in idx
+                ],
+                len(self._names),
+            )
             for tr in self._tracks:  # observation times follow the new index space
                 tr.observed_s = np.concatenate([tr.observed_s, np.full(len(new), -np.inf)])
 
@@ -281,9 +286,9 @@ class Aggregator:
             sw = correct_swaps(x, pred, self._names, cfg.swap_margin)
             self.stats.swaps_corrected += sum(s != "none" for s in sw.swaps)
             x = sw.keypoints_m
-        bones = [(a, b, p * tr.body.height_m) for a, b, p, _ in self._bones]
         res = remove_outliers_batch(
-            x, bones, rel=cfg.bone_tolerance, abs_m=cfg.bone_tolerance_m,
+            x, self._bones.scaled(tr.body.height_m),
+            rel=cfg.bone_tolerance, abs_m=cfg.bone_tolerance_m,
             predicted_m=pred if confirmed else None,
             gate_m=cfg.keypoint_gate_m if confirmed else None,
         )  # fmt: skip

@@ -31,6 +31,7 @@ __all__ = [
     "IKResult",
     "QPProblem",
     "QPSolution",
+    "StepBounds",
     "build_qp",
     "solve_box_qp",
     "solve_ik",
@@ -142,6 +143,14 @@ def solve_box_qp(problem: QPProblem, warm: NDArray[np.int8] | None = None) -> QP
     return QPSolution(x, active)
 
 
+@dataclass(frozen=True)
+class StepBounds:
+    """The box ``lower ≤ dq ≤ upper`` (nv,) on the next IK step."""
+
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+
+
 def step_bounds(
     body: BodyModel,
     q: NDArray[np.floating],
@@ -149,7 +158,7 @@ def step_bounds(
     dt_s: float | None,
     gamma: float,
     velocity_scale: float,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+) -> StepBounds:
     """The box on the next ``dq`` (see the module docstring); ``dt_s=None`` drops the
     velocity limits (a body's first fit)."""
     angles = np.asarray(q, dtype=float)[7:]
@@ -162,7 +171,7 @@ def step_bounds(
         hi = np.minimum(hi, velocity_scale * body.velocity_upper * dt_s - dq_taken)
     lo = np.minimum(lo, 0.0)  # a joint outside its range may always move back or stay
     hi = np.maximum(hi, 0.0)
-    return lo, hi
+    return StepBounds(lo, hi)
 
 
 def solve_ik(
@@ -219,7 +228,8 @@ def solve_ik(
     it, converged = 0, False
     active = np.zeros(body.nv, dtype=np.int8) if warm is None else warm.copy()
     while it < max_iterations:
-        lo, hi = step_bounds(body, q, dq_taken, dt_s, gamma, velocity_scale)
+        box = step_bounds(body, q, dq_taken, dt_s, gamma, velocity_scale)
+        lo, hi = box.lower, box.upper
         # DOFs that move no observed keypoint stay put (0 is always inside the box): the
         # QP is solved over the others only.
         moving = np.abs(J).sum(axis=(0, 1)) > 0.0

@@ -19,7 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["OutlierBatch", "OutlierResult", "remove_outliers", "remove_outliers_batch"]
+__all__ = [
+    "BoneSet",
+    "OutlierBatch",
+    "OutlierResult",
+    "remove_outliers",
+    "remove_outliers_batch",
+]
 
 
 @dataclass(frozen=True)
@@ -28,6 +34,35 @@ class OutlierResult:
 
     keypoints_m: NDArray[np.float64]
     removed: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class BoneSet:
+    """Rigid bones between keypoint indices, prepared once for many calls.
+
+    Attributes:
+        a, b: (M,) end indices; length_m: (M,) expected lengths; incidence: (M, K) with a
+        1 at each bone's two ends.
+    """
+
+    a: NDArray[np.intp]
+    b: NDArray[np.intp]
+    length_m: NDArray[np.float64]
+    incidence: NDArray[np.float64]
+
+    @classmethod
+    def build(cls, bones: list[tuple[int, int, float]], n_keypoints: int) -> BoneSet:
+        a = np.array([x[0] for x in bones], dtype=np.intp)
+        b = np.array([x[1] for x in bones], dtype=np.intp)
+        inc = np.zeros((len(bones), n_keypoints))
+        rows = np.arange(len(bones))
+        np.add.at(inc, (rows, a), 1.0)
+        np.add.at(inc, (rows, b), 1.0)
+        return cls(a, b, np.array([x[2] for x in bones], dtype=float), inc)
+
+    def scaled(self, factor: float) -> BoneSet:
+        """The same bones with every length multiplied by ``factor``."""
+        return BoneSet(self.a, self.b, self.length_m * factor, self.incidence)
 
 
 @dataclass(frozen=True)
@@ -56,8 +91,9 @@ def remove_outliers(
         predicted_m: (K, 3) predicted pose of the body, or ``None``.
         gate_m: prediction gate, or ``None`` to skip that test.
     """
+    x = np.asarray(keypoints_m, dtype=float)
     res = remove_outliers_batch(
-        np.asarray(keypoints_m, dtype=float)[None], bones, rel=rel, abs_m=abs_m,
+        x[None], BoneSet.build(bones, len(x)), rel=rel, abs_m=abs_m,
         predicted_m=predicted_m, gate_m=gate_m,
     )  # fmt: skip
     return OutlierResult(res.keypoints_m[0], tuple(int(k) for k in np.flatnonzero(res.removed[0])))
@@ -65,7 +101,7 @@ def remove_outliers(
 
 def remove_outliers_batch(
     keypoints_m: NDArray[np.floating],
-    bones: list[tuple[int, int, float]],
+    bones: BoneSet,
     *,
     rel: float,
     abs_m: float,
@@ -91,15 +127,10 @@ def remove_outliers_batch(
             removed |= gated
             x[gated] = np.nan
         far = np.clip(np.where(np.isfinite(far), far, 0.0), 0.0, 100.0)
-    if not bones:
+    if bones.a.size == 0:
         return OutlierBatch(x, removed)
-    ia = np.array([b[0] for b in bones])
-    ib = np.array([b[1] for b in bones])
-    length = np.array([b[2] for b in bones])
+    ia, ib, length, incidence = bones.a, bones.b, bones.length_m, bones.incidence
     tol = np.maximum(rel * length, abs_m)
-    incidence = np.zeros((len(bones), n_kp))
-    np.add.at(incidence, (np.arange(len(bones)), ia), 1.0)
-    np.add.at(incidence, (np.arange(len(bones)), ib), 1.0)
     for _ in range(n_kp):
         diff = x[:, ia] - x[:, ib]
         err = np.abs(np.sqrt(np.einsum("dmc,dmc->dm", diff, diff)) - length)  # NaN: an end gone

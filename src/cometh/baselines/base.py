@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from cometh.errors import CometError, ConfigError
 from cometh.fusion.sync import MeasurementQueue, SyncStats
-from cometh.io import Frame, Message, Rig, load_rig, parse_message, parse_rig
+from cometh.io import Frame, Message, Rig, coerce_rig, parse_message
 from cometh.layouts import Layout, convert, get_layout
 
 __all__ = ["FuserStats", "QueuedFuser", "RigLike", "centroid", "config_from_any", "resolve_rig"]
@@ -54,11 +54,7 @@ def config_from_any(cls: type[C], config: C | Mapping[str, Any] | None) -> C:
 
 def resolve_rig(rig: RigLike) -> Rig | None:
     """Parse ``rig`` (see :data:`RigLike`) into a :class:`Rig` or ``None``."""
-    if rig is None or isinstance(rig, Rig):
-        return rig
-    if isinstance(rig, (str, Path)):
-        return load_rig(rig)
-    return parse_rig(dict(rig))
+    return coerce_rig(rig)
 
 
 @dataclass

@@ -35,7 +35,7 @@ from cometh.fusion.preprocess import Observation, message_problem, preprocess_me
 from cometh.fusion.swap import correct_swaps, swap_permutations
 from cometh.fusion.sync import MeasurementQueue, SyncStats
 from cometh.fusion.track import Track, TrackStatus
-from cometh.io import Body, Frame, Message, Rig, load_rig, parse_message, parse_rig
+from cometh.io import Body, Frame, Message, Rig, coerce_rig, parse_message
 from cometh.layouts import Layout, get_layout
 from cometh.model import BodyModel, HeightEstimator, Kinematics, LandmarkSet, estimate_height
 
@@ -85,12 +85,7 @@ class Aggregator:
             raise ConfigError(
                 f"config must be a FusionConfig or a dict, got {type(config).__name__}"
             )
-        if rig is None or isinstance(rig, Rig):
-            self.rig = rig
-        elif isinstance(rig, (str, Path)):
-            self.rig = load_rig(rig)
-        else:
-            self.rig = parse_rig(dict(rig))
+        self.rig = coerce_rig(rig)
         self.out_layout: Layout = get_layout(self.config.layout)
         self.stats = AggregatorStats()
         self._queue = MeasurementQueue(self.config.sync_window_s, self.config.queue_size)

@@ -8,7 +8,7 @@ from cometh.io.measurements import (
     read_measurements,
     write_measurements,
 )
-from cometh.io.rig import Device, Intrinsics, Rig, load_rig, parse_rig, save_rig
+from cometh.io.rig import Device, Intrinsics, Rig, coerce_rig, load_rig, parse_rig, save_rig
 from cometh.io.tracks import Body, Frame, TrackWriter, parse_frame, read_tracks, write_tracks
 
 __all__ = [
@@ -21,6 +21,7 @@ __all__ = [
     "Message",
     "Rig",
     "TrackWriter",
+    "coerce_rig",
     "load_rig",
     "parse_frame",
     "parse_message",

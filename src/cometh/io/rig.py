@@ -17,6 +17,7 @@ is the camera centre in the world: ``p_world = R_world_camera @ p_camera + posit
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from numpy.typing import NDArray
 from cometh.errors import FormatError, choices
 from cometh.io._jsonl import Ctx, as_float, as_list, as_str, get, loads_strict
 
-__all__ = ["Device", "Intrinsics", "Rig", "load_rig", "parse_rig", "save_rig"]
+__all__ = ["Device", "Intrinsics", "Rig", "coerce_rig", "load_rig", "parse_rig", "save_rig"]
 
 
 @dataclass(frozen=True)
@@ -189,6 +190,15 @@ def load_rig(path: str | Path) -> Rig:
     except ValueError as exc:
         raise FormatError(f"invalid JSON: {exc}", source=str(path)) from None
     return parse_rig(obj, str(path))
+
+
+def coerce_rig(rig: Rig | str | Path | Mapping[str, Any] | None) -> Rig | None:
+    """A :class:`Rig` from a rig, a ``rig.json`` path or its parsed dict (``None`` stays)."""
+    if rig is None or isinstance(rig, Rig):
+        return rig
+    if isinstance(rig, (str, Path)):
+        return load_rig(rig)
+    return parse_rig(dict(rig))
 
 
 def save_rig(path: str | Path, rig: Rig) -> None:

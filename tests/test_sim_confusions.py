@@ -11,11 +11,12 @@ import pytest
 from cometh.layouts import get_layout
 from cometh.sim.config import preset
 from cometh.sim.confusions import swap_permutations, view_factor
-from cometh.sim.detector import EFFECTS, DeviceOutput
+from cometh.sim.detector import EFFECTS
 from cometh.sim.noise import person_scale_px
 from cometh.sim.overrides import apply_overrides
 from cometh.sim.processes import bursty, rng_for
 from cometh.sim.scene import Scene, build_scene
+from sim_helpers import truth_of
 
 
 def make(seed: int = 1, **over: Any) -> Scene:
@@ -24,17 +25,6 @@ def make(seed: int = 1, **over: Any) -> Scene:
         preset("clean"), {**base, **{k.replace("__", "."): v for k, v in over.items()}}
     )
     return build_scene(cfg, seed)
-
-
-def truth_of(scene: Scene, out: DeviceOutput) -> np.ndarray:
-    K = len(get_layout(scene.config.layout))
-    tt = out.schedule.true_time_s[out.frame]
-    res = np.full(out.keypoints_m.shape, np.nan)
-    for p, m in enumerate(scene.motions):
-        sel = out.person == p
-        if sel.any():
-            res[sel] = m.sample(tt[sel]).positions_m[:, :K]
-    return res
 
 
 def test_bursty_process_has_the_stationary_rate_and_episode_length() -> None:

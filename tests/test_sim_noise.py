@@ -15,6 +15,7 @@ from cometh.sim.noise import keypoint_sigmas, person_scale_px, read_depth
 from cometh.sim.occlusion import SurfaceQuery
 from cometh.sim.overrides import apply_overrides
 from cometh.sim.scene import Scene, build_scene
+from sim_helpers import truth_of
 
 
 def make(name: str, seed: int = 1, **over: Any) -> Scene:
@@ -23,18 +24,6 @@ def make(name: str, seed: int = 1, **over: Any) -> Scene:
         preset(name), {**base, **{k.replace("__", "."): v for k, v in over.items()}}
     )
     return build_scene(cfg, seed)
-
-
-def truth_of(scene: Scene, out: DeviceOutput) -> np.ndarray:
-    """Exact true keypoints (n, K, 3) of each detection at its true capture time."""
-    K = len(get_layout(scene.config.layout))
-    tt = out.schedule.true_time_s[out.frame]
-    res = np.full(out.keypoints_m.shape, np.nan)
-    for p, m in enumerate(scene.motions):
-        sel = out.person == p
-        if sel.any():
-            res[sel] = m.sample(tt[sel]).positions_m[:, :K]
-    return res
 
 
 def code(ch: str) -> int:

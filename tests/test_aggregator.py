@@ -36,8 +36,10 @@ def average_of_views_error(stream: Stream, cameras: int, skip: int = 15) -> floa
         msgs = stream.messages[k * cameras : (k + 1) * cameras]
         for i, p in enumerate(truth):
             views = np.stack([m.detections[i].keypoints_m for m in msgs])
-            with np.errstate(all="ignore"):
-                avg = np.nanmean(views, axis=0)
+            ok = np.isfinite(views).all(axis=2)
+            n = ok.sum(axis=0)
+            avg = np.where(ok[:, :, None], views, 0.0).sum(axis=0) / np.maximum(n, 1)[:, None]
+            avg[n == 0] = np.nan  # nobody saw that keypoint: missing, as in the reference
             errs.append(np.nanmean(np.linalg.norm(avg - p, axis=1)))
     return float(np.mean(errs))
 

@@ -1,6 +1,7 @@
 """Aggregator.step latency with 7 people and 5 cameras, and its stability over a long stream.
 
-Run: ``.venv/bin/python benchmarks/bench_fuse.py [--minutes 60]``.
+Run: ``.venv/bin/python benchmarks/bench_fuse.py [--minutes 10]`` (the recorded
+figures used ``--minutes 60``).
 
 1. A 60 s simulated scene (7 people, 5 cameras, ``panoptic`` errors) is fused on one core
    (the process is pinned to CPU 0); per-tick ``Aggregator.step`` latency is reported as
@@ -63,7 +64,7 @@ def pct(x: list, qs: tuple[int, ...] = (50, 90, 99)) -> str:  # type: ignore[typ
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--minutes", type=float, default=60.0, help="length of the replayed stream")
+    ap.add_argument("--minutes", type=float, default=10.0, help="length of the replayed stream")
     ap.add_argument("--seed", type=int, default=3)
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from cometh.fusion.ik import build_qp, solve_box_qp, solve_ik, step_bounds
+from cometh.fusion.ik import build_qp, solve_box_qp, solve_ik, solve_ik_batch, step_bounds
 from cometh.model import BodyModel
 
 
@@ -106,3 +106,41 @@ def test_ik_keeps_joints_inside_position_limits() -> None:
     assert np.all(angles >= body.lower_rad[6:] - 1e-9) and np.all(
         angles <= body.upper_rad[6:] + 1e-9
     )
+
+
+@pytest.mark.parametrize("solver", ["active-set", "daqp"])
+def test_a_batch_fits_each_body_as_alone(solver: str) -> None:
+    rng = np.random.default_rng(4)
+    bodies = [BodyModel(h) for h in (1.6, 1.75, 1.9)]
+    ls = bodies[0].landmark_set("body12")
+    q0 = np.stack([b.configuration(position_m=[i, 0.0, 0.95]) for i, b in enumerate(bodies)])
+    targets, weights = [], []
+    for b, q in zip(bodies, q0, strict=True):
+        moved = q.copy()
+        moved[7:] += rng.normal(0, 0.15, len(moved) - 7)
+        targets.append(b.landmarks(moved, ls) + rng.normal(0, 0.01, (12, 3)))
+        w = rng.uniform(100, 5000, 12)
+        w[rng.random(12) < 0.2] = 0.0
+        weights.append(w)
+    dt = np.array([0.033, 0.05, 0.2])
+    batch = solve_ik_batch(bodies, q0, ls, np.stack(targets), np.stack(weights), dt_s=dt,
+                           velocity_scale=3.0, solver=solver)  # fmt: skip
+    for i, b in enumerate(bodies):
+        one = solve_ik(b, q0[i], ls, targets[i], weights[i], dt_s=float(dt[i]),
+                       velocity_scale=3.0, solver=solver)  # fmt: skip
+        np.testing.assert_allclose(batch.q[i], one.q, atol=1e-10)
+        assert batch.iterations[i] == one.iterations
+        np.testing.assert_allclose(batch.positions_m[i], b.landmarks(batch.q[i], ls), atol=1e-10)
+
+
+def test_both_qp_solvers_give_the_same_fit() -> None:
+    body = BodyModel(1.75)
+    ls = body.landmark_set("body12")
+    q0 = body.neutral()
+    far = body.configuration(angles={"knee_flexion_l": 1.2, "elbow_flexion_r": 1.0})
+    targets = body.landmarks(far, ls)
+    fits = [
+        solve_ik(body, q0, ls, targets, np.full(12, 1e3), dt_s=0.05, solver=s)
+        for s in ("active-set", "daqp")
+    ]
+    np.testing.assert_allclose(fits[0].q, fits[1].q, atol=1e-9)

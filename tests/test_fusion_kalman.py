@@ -68,3 +68,20 @@ def test_tracks_a_quadratic_trajectory_exactly_with_tiny_noise() -> None:
         s = update(predict(s, dt, 1e-10), np.array([0.3 + 0.5 * t + 0.7 * t * t]), 1e-8)
     t = 199 * dt
     np.testing.assert_allclose(s.x[0], [0.3 + 0.5 * t + 0.7 * t * t, 0.5 + 1.4 * t, 1.4], rtol=1e-4)
+
+
+def test_batch_matches_one_filter_bank_at_a_time() -> None:
+    rng = np.random.default_rng(3)
+    n_b, n = 4, 5
+    dts = rng.uniform(0.01, 0.2, n_b)
+    noise = rng.uniform(0.1, 2.0, n_b)
+    states = [KalmanState(rng.normal(size=(n, 3)), initial_state(np.zeros(n), 0.5).P)
+              for _ in range(n_b)]  # fmt: skip
+    batch = KalmanState(np.stack([s.x for s in states]), np.stack([s.P for s in states]))
+    pred = predict(batch, dts, noise[:, None])
+    z = rng.normal(size=(n_b, n))
+    upd = update(pred, z, 0.3)
+    for b, s in enumerate(states):
+        one = update(predict(s, float(dts[b]), float(noise[b])), z[b], 0.3)
+        np.testing.assert_allclose(upd.x[b], one.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(upd.P[b], one.P, rtol=0, atol=1e-12)

@@ -309,7 +309,8 @@ def test_running_estimator_memory_is_bounded() -> None:
     est = HeightEstimator("body12", window=10)
     for _ in range(50):
         est.update(kp)
-    assert all(len(h) <= 20 for h in est._hist.values())  # two sides per bone per frame
+    # Two sides per bone per frame, and each bone keeps its last 10 samples.
+    assert all(len(est.samples(b.name)) == 10 for b in body.definition.bones)
 
 
 def test_height_from_two_disagreeing_bones_is_finite() -> None:

@@ -25,19 +25,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cometh.errors import CometError, ConfigError
-from cometh.fusion.association import assign, association_cost, group_detections
+from cometh.fusion.association import assign, group_detections
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.geometry import in_view, initial_configuration
-from cometh.fusion.ik import solve_ik
-from cometh.fusion.kalman import initial_state, predict, update
-from cometh.fusion.outliers import BoneSet, remove_outliers_batch
-from cometh.fusion.preprocess import Observation, message_problem, preprocess_message
-from cometh.fusion.swap import correct_swaps, swap_permutations
+from cometh.fusion.ik import solve_ik, solve_ik_batch
+from cometh.fusion.kalman import KalmanState, initial_state
+from cometh.fusion.kernels import ca_predict, kalman_correct, kappa2_cost
+from cometh.fusion.merge import merge_detections
+from cometh.fusion.outliers import BoneSet
+from cometh.fusion.preprocess import Observations, message_problem, preprocess_messages
+from cometh.fusion.swap import swap_permutations
 from cometh.fusion.sync import MeasurementQueue, SyncStats
 from cometh.fusion.track import Track, TrackStatus
 from cometh.io import Body, Frame, Message, Rig, coerce_rig, parse_message
 from cometh.layouts import Layout, get_layout
-from cometh.model import BodyModel, HeightEstimator, Kinematics, LandmarkSet, estimate_height
+from cometh.model import BodyModel, HeightEstimator, LandmarkSet, estimate_height
+from cometh.model.batch import KinematicsBatch, fk_batch, integrate_batch
 
 __all__ = ["Aggregator", "AggregatorStats"]
 
@@ -59,6 +62,11 @@ class AggregatorStats:
     bodies_deleted: int = 0
     ticks: int = 0
     sync: SyncStats = field(default_factory=SyncStats)
+
+
+def _stacked_state(tracks: list[Track]) -> KalmanState:
+    """The Kalman states of several tracks as one batch (B, nv, 3), (B, nv, 3, 3)."""
+    return KalmanState(np.stack([tr.kf.x for tr in tracks]), np.stack([tr.kf.P for tr in tracks]))
 
 
 class Aggregator:
@@ -191,65 +199,70 @@ class Aggregator:
         self.stats.ticks += 1
         cfg = self.config
         ready = self._queue.pop_ready(t)
-        obs = []
-        for m in ready:
-            dev = self.rig.get(m.device) if self.rig is not None else None
-            pre = preprocess_message(m, dev, cfg, self._maps[m.layout], len(self._names))
-            self.stats.detections_dropped += pre.dropped
-            obs.extend(pre.observations)
-        # Predict every body to t; the kinematics there also start each IK fit.
-        kins: list[Kinematics] = []
-        for tr in self._tracks:
-            dt = max(t - tr.t_s, 1e-6)
-            kf = predict(tr.kf, dt, cfg.kf_process_noise * dt / _REF_DT)
-            q_pred = tr.body.integrate(tr.q, kf.x[:, 0])
-            x = kf.x.copy()
-            x[:, 0] = 0.0
-            tr.kf, tr.q, tr.t_s = type(kf)(x, kf.P), q_pred, t
-            kins.append(tr.body.fk(q_pred, self._lset, jacobians=True))
-        preds = [k.positions_m for k in kins]
-        assigned: dict[int, list[Observation]] = {}
-        leftovers: list[Observation] = []
-        perms = swap_permutations(self._names)
-        full = perms.get("full")
-        for device in sorted({o.device for o in obs}):
-            dev_obs = [o for o in obs if o.device == device]
-            det = np.stack([o.keypoints_m for o in dev_obs])
-            if preds:
-                pred = np.stack(preds)
-                cost = association_cost(det, pred)
-                if full is not None:  # a whole-skeleton swap must not break association
-                    cost = np.minimum(cost, association_cost(det[:, full], pred))
-                res = assign(cost, cfg.gate_m)
+        n_int = len(self._names)
+        devs = [self.rig.get(m.device) if self.rig is not None else None for m in ready]
+        maps = [self._maps[m.layout] for m in ready]
+        obs = preprocess_messages(ready, devs, cfg, maps, n_int)
+        self.stats.detections_dropped += obs.dropped
+        for tr in self._tracks:  # new statures take effect before the prediction
+            if tr.hits <= 5 or tr.hits % 30 == 0:
+                self._rescale(tr)
+        kin = self._predict(t)
+        cost = np.zeros((len(self._tracks), len(obs.devices)))
+        assigned: dict[int, list[int]] = {}
+        leftovers: list[int] = []
+        if self._tracks and obs.devices:
+            # κ₂ cost, the minimum with the whole-skeleton swap (which must not break
+            # association): association_cost, compiled.
+            full = swap_permutations(self._names).get("full")
+            perm = np.zeros(0, dtype=np.int64) if full is None else full.astype(np.int64)
+            cost = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
+            for device in sorted(set(obs.devices)):
+                rows = [j for j, d in enumerate(obs.devices) if d == device]
+                res = assign(cost[:, rows], cfg.gate_m)
                 for b, j in res.pairs:
-                    assigned.setdefault(b, []).append(dev_obs[j])
-                leftovers.extend(dev_obs[j] for j in res.unassigned_detections)
-            else:
-                leftovers.extend(dev_obs)
-        self._corroborate(assigned, {m.device for m in ready}, preds)
-        for b, tr in enumerate(self._tracks):
-            if b in assigned:
-                try:
-                    self._update_track(tr, assigned[b], kins[b], t)
-                except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
-                    log.warning("body %d: update failed (%s); coasting", tr.id, exc)
-        if leftovers and preds:  # a leftover on an existing body is not a new person
-            cost = association_cost(np.stack([o.keypoints_m for o in leftovers]), np.stack(preds))
-            near = np.asarray((cost <= cfg.birth_exclusion_m).any(axis=0), dtype=bool)
-            leftovers = [o for o, n in zip(leftovers, near.tolist(), strict=True) if not n]
+                    assigned.setdefault(b, []).append(rows[j])
+                leftovers.extend(rows[j] for j in res.unassigned_detections)
+        else:
+            leftovers = list(range(len(obs.devices)))
+        self._corroborate(assigned, obs, {m.device for m in ready}, kin.positions_m)
+        if assigned:
+            self._update_bodies(assigned, obs, kin, t)
+        if leftovers and self._tracks:  # a leftover on an existing body is not a new person
+            nearest = np.min(cost[:, leftovers], axis=0).tolist()
+            leftovers = [
+                j for j, c in zip(leftovers, nearest, strict=True) if not c <= cfg.birth_exclusion_m
+            ]
         try:
-            self._create_tracks(leftovers, t)
+            self._create_tracks(obs, leftovers, t)
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
             log.warning("new bodies at %.3f s not created (%s)", t, exc)
         self._life_cycle(t)
         self._last_frame = self._output(t)
         return self._last_frame
 
+    def _predict(self, t: float) -> KinematicsBatch:
+        """Predict every body to ``t`` (Kalman, real dt) and return its kinematics there."""
+        cfg = self.config
+        tracks = self._tracks
+        models = [tr.body for tr in tracks]
+        if not tracks:
+            return fk_batch(models, np.zeros((0, 0)), self._lset, jacobians=True)
+        dt = np.array([max(t - tr.t_s, 1e-6) for tr in tracks])
+        kf = _stacked_state(tracks)
+        ca_predict(kf.x, kf.P, dt, cfg.kf_process_noise / _REF_DT * dt)  # kalman.predict
+        q = integrate_batch(models, np.stack([tr.q for tr in tracks]), kf.x[:, :, 0])
+        kf.x[:, :, 0] = 0.0
+        for b, tr in enumerate(tracks):
+            tr.kf, tr.q, tr.t_s = KalmanState(kf.x[b], kf.P[b]), q[b], t
+        return fk_batch(models, q, self._lset, jacobians=True)
+
     def _corroborate(
         self,
-        assigned: dict[int, list[Observation]],
+        assigned: dict[int, list[int]],
+        obs: Observations,
         devices: set[str],
-        preds: list[NDArray[np.float64]],
+        preds: NDArray[np.float64],
     ) -> None:
         """Evidence for tentative bodies: a device that sent a message and whose view holds
         the body either saw it (support) or did not (a contradiction, as for a ghost that
@@ -259,7 +272,7 @@ class Aggregator:
         for b, tr in enumerate(self._tracks):
             if tr.status is not TrackStatus.TENTATIVE:
                 continue
-            saw = {o.device for o in assigned.get(b, [])}
+            saw = {obs.devices[j] for j in assigned.get(b, [])}
             tr.seen_by |= saw
             tr.support += len(saw)
             ok = np.isfinite(preds[b]).all(axis=1)
@@ -271,68 +284,85 @@ class Aggregator:
                 if dev is not None and in_view(dev, centre, self.config.range_scale):
                     tr.contradictions += 1
 
-    def _clean(
-        self, tr: Track, x: NDArray[np.float64], pred: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """Swap correction and outlier removal of one body's detections (D, N, 3)."""
-        cfg = self.config
-        confirmed = tr.status is TrackStatus.CONFIRMED
-        if confirmed:
-            sw = correct_swaps(x, pred, self._names, cfg.swap_margin)
-            self.stats.swaps_corrected += sum(s != "none" for s in sw.swaps)
-            x = sw.keypoints_m
-        res = remove_outliers_batch(
-            x, self._bones.scaled(tr.body.height_m),
-            rel=cfg.bone_tolerance, abs_m=cfg.bone_tolerance_m,
-            predicted_m=pred if confirmed else None,
-            gate_m=cfg.keypoint_gate_m if confirmed else None,
-        )  # fmt: skip
-        self.stats.keypoints_removed += int(res.removed.sum())
-        return res.keypoints_m
-
-    def _update_track(self, tr: Track, dets: list[Observation], kin: Kinematics, t: float) -> None:
-        cfg = self.config
-        pred = kin.positions_m
-        x = self._clean(tr, np.stack([o.keypoints_m for o in dets]), pred)
-        w = np.stack([o.weights for o in dets])
-        ok = np.isfinite(x).all(axis=2) & (w > 0)
-        w = np.where(ok, w, 0.0)
-        wsum = w.sum(axis=0)
-        xsum = np.einsum("dn,dnc->nc", w, np.where(ok[:, :, None], x, 0.0))
-        if tr.hits < 60 or tr.hits % 5 == 0:  # the window fills fast, then refreshes slowly
-            for d in range(len(x)):
-                tr.heights.add(x[d])
-        self.stats.detections_used += len(dets)
-        seen = wsum > 0
-        if not seen.any():
+    def _update_bodies(
+        self, assigned: dict[int, list[int]], obs: Observations, kin: KinematicsBatch, t: float
+    ) -> None:
+        """Clean, fit and filter every body that got detections, as one batch; if the batch
+        fails, body by body, so one bad body cannot stop the others."""
+        order = sorted(assigned)
+        try:
+            self._update_batch(order, assigned, obs, kin, t)
             return
-        targets = np.where(seen[:, None], xsum / np.maximum(wsum, 1e-300)[:, None], 0.0)
-        dt = max(t - tr.last_seen_s, 1e-3)  # real time since the last fit
-        tr.hits += 1
-        tr.last_seen_s = t
-        tr.observed_s[seen] = t
-        scale_before = tr.scale_version
-        if tr.hits <= 5 or tr.hits % 30 == 0:
-            self._rescale(tr)
-        ik = solve_ik(
-            tr.body, tr.q, self._lset, targets, wsum, dt_s=dt,
-            damping=cfg.damping, prior=cfg.ik_prior, gamma=cfg.gamma,
-            velocity_scale=cfg.velocity_limit_scale,
-            max_iterations=cfg.ik_max_iterations, tolerance_m=cfg.ik_tolerance_m, warm=tr.active,
-            start_kinematics=kin if tr.scale_version == scale_before else None,
-            model_stop=cfg.ik_model_stop,
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            log.warning("batched update at %.3f s failed (%s); updating body by body", t, exc)
+        for b in order:
+            try:
+                self._update_batch([b], assigned, obs, kin, t)
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+                log.warning("body %d: update failed (%s); coasting", self._tracks[b].id, exc)
+
+    def _update_batch(
+        self,
+        order: list[int],
+        assigned: dict[int, list[int]],
+        obs: Observations,
+        kin: KinematicsBatch,
+        t: float,
+    ) -> None:
+        cfg = self.config
+        tracks = [self._tracks[b] for b in order]
+        rows = [j for b in order for j in assigned[b]]
+        owner = np.repeat(np.arange(len(order)), [len(assigned[b]) for b in order])
+        pred = kin.positions_m[order]
+        confirmed = np.array([tr.status is TrackStatus.CONFIRMED for tr in tracks])
+        merged = merge_detections(
+            obs.keypoints_m[rows], obs.weights[rows], owner, pred, confirmed,
+            np.array([tr.body.height_m for tr in tracks]), self._names, self._bones, cfg,
         )  # fmt: skip
-        tr.active = ik.active
-        z = tr.body.difference(tr.q, ik.q)
-        r: float | NDArray[np.float64] = cfg.kf_measurement_noise
-        if cfg.kf_adaptive and ik.information is not None:
+        self.stats.swaps_corrected += merged.swaps
+        self.stats.keypoints_removed += merged.removed
+        self.stats.detections_used += len(rows)
+        for i, tr in enumerate(tracks):
+            if tr.hits < 60 or tr.hits % 5 == 0:  # the window fills fast, then refreshes slowly
+                for x in merged.cleaned_m[owner == i]:  # TODO add_many
+                    tr.heights.add(x)
+        seen = merged.weights > 0
+        fit = np.flatnonzero(seen.any(axis=1))
+        if fit.size == 0:
+            return
+        tracks = [tracks[i] for i in fit.tolist()]
+        models = [tr.body for tr in tracks]
+        dt = np.array([max(t - tr.last_seen_s, 1e-3) for tr in tracks])  # since the last fit
+        for i, tr in zip(fit.tolist(), tracks, strict=True):
+            tr.hits += 1
+            tr.last_seen_s = t
+            tr.observed_s[seen[i]] = t
+        sel = [order[i] for i in fit.tolist()]
+        assert kin.jacobians is not None
+        nv = models[0].nv
+        warm = np.stack([tr.active if tr.active is not None else np.zeros(nv, np.int8)
+                         for tr in tracks])  # fmt: skip
+        q0 = np.stack([tr.q for tr in tracks])
+        ik = solve_ik_batch(
+            models, q0, self._lset, merged.targets_m[fit], merged.weights[fit], dt_s=dt,
+            damping=cfg.damping, prior=cfg.ik_prior, gamma=cfg.gamma,
+            velocity_scale=cfg.velocity_limit_scale, max_iterations=cfg.ik_max_iterations,
+            tolerance_m=cfg.ik_tolerance_m, warm=warm,
+            start=KinematicsBatch(kin.positions_m[sel], kin.jacobians[sel]),
+            model_stop=cfg.ik_model_stop, solver=cfg.qp_solver,
+        )  # fmt: skip
+        z = np.stack([tr.body.difference(a, b) for tr, a, b in zip(tracks, q0, ik.q, strict=True)])
+        r = np.full(z.shape, cfg.kf_measurement_noise)
+        if cfg.kf_adaptive:
             r = cfg.kf_measurement_noise / np.maximum(ik.information, 1e-6)
-        kf = update(tr.kf, z, r)
-        q = tr.body.integrate(tr.q, kf.x[:, 0])
-        q[7:] = np.clip(q[7:], tr.body.lower_rad[6:], tr.body.upper_rad[6:])
-        x_state = kf.x.copy()
-        x_state[:, 0] = 0.0
-        tr.q, tr.kf = q, type(kf)(x_state, kf.P)
+        kf = _stacked_state(tracks)
+        kalman_correct(kf.x, kf.P, z, r)  # kalman.update
+        q = integrate_batch(models, q0, kf.x[:, :, 0])
+        lim = models[0]
+        q[:, 7:] = np.clip(q[:, 7:], lim.lower_rad[6:], lim.upper_rad[6:])
+        kf.x[:, :, 0] = 0.0
+        for i, tr in enumerate(tracks):
+            tr.q, tr.kf, tr.active = q[i], KalmanState(kf.x[i], kf.P[i]), ik.active[i]
 
     def _rescale(self, tr: Track) -> None:
         est = tr.heights.estimate()
@@ -348,19 +378,19 @@ class Aggregator:
         tr.body.set_segment_scales(scales)
 
     # ------------------------------------------------------------ births, deaths
-    def _create_tracks(self, leftovers: list[Observation], t: float) -> None:
+    def _create_tracks(self, obs: Observations, leftovers: list[int], t: float) -> None:
         cfg = self.config
         if not leftovers:
             return
         groups = group_detections(
-            [o.keypoints_m for o in leftovers], [o.device for o in leftovers], cfg.new_body_gate_m
+            [obs.keypoints_m[j] for j in leftovers],
+            [obs.devices[j] for j in leftovers],
+            cfg.new_body_gate_m,
         )
         for g in groups:
             members = [leftovers[i] for i in g]
-            w = np.stack([o.weights for o in members])
-            x = np.stack(
-                [np.where(np.isfinite(o.keypoints_m), o.keypoints_m, 0.0) for o in members]
-            )
+            w = obs.weights[members]
+            x = np.where(np.isfinite(obs.keypoints_m[members]), obs.keypoints_m[members], 0.0)
             wsum = w.sum(axis=0)
             seen = wsum > 0
             if seen.sum() < max(cfg.min_keypoints, 1):
@@ -374,6 +404,7 @@ class Aggregator:
                 body, q0, self._lset, np.where(seen[:, None], mean, 0.0), wsum, dt_s=None,
                 damping=cfg.damping, gamma=cfg.gamma,
                 max_iterations=cfg.ik_max_iterations, tolerance_m=cfg.ik_tolerance_m,
+                solver=cfg.qp_solver,
             )  # fmt: skip
             heights = HeightEstimator(
                 self._layout_int, window=cfg.height_window, clip=cfg.scale_clip
@@ -413,39 +444,47 @@ class Aggregator:
             keep.append(tr)
         # Two bodies on one person: keep the elder (confirmed first, then older).
         keep.sort(key=lambda tr: (tr.status is not TrackStatus.CONFIRMED, tr.born_s, tr.id))
-        poses = [tr.body.landmarks(tr.q, self._lset) for tr in keep]
+        stack = fk_batch(
+            [tr.body for tr in keep],
+            np.stack([tr.q for tr in keep]) if keep else np.zeros((0, 0)),
+            self._lset,
+        ).positions_m
+        # Mean keypoint distance between every two bodies, then the elder-first sweep.
+        diff = stack[:, None] - stack[None, :]
+        close = (
+            np.sqrt(np.einsum("abkc,abkc->abk", diff, diff)).mean(axis=2) < cfg.duplicate_merge_m
+        ).tolist()
         alive: list[int] = []
-        stack = np.stack(poses) if poses else np.zeros((0, len(self._names), 3))
         for i in range(len(keep)):
-            dup = False
-            if alive:
-                diff = stack[alive] - stack[i]
-                mean = np.sqrt(np.einsum("akc,akc->ak", diff, diff)).mean(axis=1)
-                dup = bool((mean < cfg.duplicate_merge_m).any())
-            if dup:
+            if any(close[a][i] for a in alive):
                 self.stats.bodies_deleted += 1
                 log.debug("body %d merged into an elder duplicate", keep[i].id)
             else:
                 alive.append(i)
         self._tracks = sorted((keep[i] for i in alive), key=lambda tr: tr.id)
-        self._poses = {keep[i].id: poses[i] for i in alive}
+        self._poses = {keep[i].id: stack[i] for i in alive}
 
     def _output(self, t: float) -> Frame:
         cfg = self.config
-        bodies = []
-        for tr in self._tracks:
-            if tr.status is TrackStatus.TENTATIVE and not cfg.output_tentative:
-                continue
-            pose = self._poses[tr.id]
-            age = t - tr.observed_s[self._out_idx]
-            conf = np.clip(np.exp(-np.maximum(age, 0.0) / 0.5), 0.0, 1.0)
-            bodies.append(
-                Body(
-                    id=tr.id,
-                    keypoints_m=pose[self._out_idx],
-                    joint_angles=tr.body.joint_angles(tr.q),
-                    height=tr.body.height_m,
-                    confidence=np.round(conf, 4),
-                )
+        out = [
+            tr for tr in self._tracks if tr.status is TrackStatus.CONFIRMED or cfg.output_tentative
+        ]
+        if not out:
+            return Frame(t, self.out_layout.name, [])
+        idx = self._out_idx
+        poses = np.stack([self._poses[tr.id] for tr in out])[:, idx]
+        age = t - np.stack([tr.observed_s for tr in out])[:, idx]
+        conf = np.round(np.clip(np.exp(-np.maximum(age, 0.0) / 0.5), 0.0, 1.0), 4)
+        names = out[0].body.joint_dof_names
+        angles = np.stack([tr.q for tr in out])[:, 7:].tolist()
+        bodies = [
+            Body(
+                id=tr.id,
+                keypoints_m=poses[i],
+                joint_angles=dict(zip(names, angles[i], strict=True)),
+                height=tr.body.height_m,
+                confidence=conf[i],
             )
+            for i, tr in enumerate(out)
+        ]
         return Frame(t, self.out_layout.name, bodies)

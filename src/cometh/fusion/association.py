@@ -71,13 +71,14 @@ def assign(cost: NDArray[np.floating], gate: float) -> Association:
     nb, nd = c.shape
     if nb == 0 or nd == 0:
         return Association([], list(range(nb)), list(range(nd)))
-    allowed = np.isfinite(c) & (c <= gate)
+    allowed = c <= gate  # NaN and inf compare False (inf only when gate is inf)
+    allowed &= np.isfinite(c)
     rows, cols = linear_sum_assignment(np.where(allowed, c, _BIG))
-    pairs = [(int(r), int(k)) for r, k in zip(rows, cols, strict=True) if allowed[r, k]]
-    used_b = {p[0] for p in pairs}
-    used_d = {p[1] for p in pairs}
+    keep = allowed[rows, cols]
+    r, k = rows[keep].tolist(), cols[keep].tolist()
+    used_b, used_d = set(r), set(k)
     return Association(
-        pairs,
+        list(zip(r, k, strict=True)),
         [b for b in range(nb) if b not in used_b],
         [d for d in range(nd) if d not in used_d],
     )

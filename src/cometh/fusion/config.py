@@ -18,6 +18,7 @@ from cometh.errors import ConfigError
 __all__ = ["FusionConfig"]
 
 Weighting = Literal["noise", "identity"]
+QPSolver = Literal["active-set", "daqp"]
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,10 @@ class FusionConfig:
             ``noise_sigma0_m + noise_k * d²`` with d its camera distance;
             ``"identity"`` is the paper's D = I.
         noise_sigma0_m, noise_k_per_m: the depth-noise model of the weights.
+        qp_solver: ``"active-set"`` solves every body's QP of a tick as one batch,
+            warm-started from the body's previous active set (DAQP only as a fallback);
+            ``"daqp"`` calls DAQP once per body (the paper's stack). Both give the exact
+            QP solution; the first is faster (BENCHMARKS.md).
     State observer (3.3.3, equations 6-11):
         kf_process_noise: Σ = this · I per DOF for a step of 1/30 s (0.5, paper), scaled
             in proportion to the real dt of each step.
@@ -130,6 +135,7 @@ class FusionConfig:
     weighting: Weighting = "noise"
     noise_sigma0_m: float = 0.015
     noise_k_per_m: float = 0.004
+    qp_solver: QPSolver = "active-set"
     kf_process_noise: float = 2.0
     kf_measurement_noise: float = 1.0
     kf_adaptive: bool = False
@@ -146,6 +152,8 @@ class FusionConfig:
                 raise ConfigError(f"config field {name!r} must be positive, got {v!r}")
         if self.weighting not in ("noise", "identity"):
             raise ConfigError(f"weighting must be 'noise' or 'identity', got {self.weighting!r}")
+        if self.qp_solver not in ("active-set", "daqp"):
+            raise ConfigError(f"qp_solver must be 'active-set' or 'daqp', got {self.qp_solver!r}")
         if not 0 < self.gamma <= 1:
             raise ConfigError(f"gamma must lie in (0, 1], got {self.gamma}")
 

@@ -1,33 +1,41 @@
 """Multi-source QP inverse kinematics (paper 3.3.2, equations 4-5), in the efficient form.
 
-Per iteration, with the current landmark positions ``x_k``, Jacobians ``J_k`` (3 x nv)
-and targets ``x_{T,kc}`` from sources c with weights ``w_kc``, the paper's slack
-formulation ``min dqᵀΛdq + Σ_c δ_cᵀ D δ_c`` s.t. ``x_c + J_c dq = x_{T,c} + δ_c`` is solved
-with the slacks eliminated and the rows of one keypoint collapsed:
-
-    Σ_c w_kc ‖J_k dq − r_kc‖² = W_k ‖J_k dq − r̄_k‖² + const,
-    W_k = Σ_c w_kc,  r̄_k = Σ_c w_kc r_kc / W_k,  r_kc = x_{T,kc} − x_k,
-
-so the QP is ``min ½ dqᵀ H dq + gᵀ dq`` with ``H = 2(Λ + Σ_k W_k J_kᵀJ_k)``,
-``g = −2 Σ_k W_k J_kᵀ r̄_k``, under the box
-
-    max(γ(q_L − q), v_L dt − dq₀) ≤ dq ≤ min(γ(q_U − q), v_U dt − dq₀),
-
-the barrier of the position limits and the velocity limits over the real elapsed time
-``dt`` (``dq₀`` is the displacement already taken in this step). DAQP solves the box QP.
+Each iteration linearises the landmarks at the current configuration, assembles the
+collapsed box QP of :mod:`cometh.fusion.qp` (slacks eliminated, one row block per
+keypoint, position-limit barrier and velocity limits as a box), solves it, and steps
+``q ← q ⊕ dq``. The fit stops when the weighted squared residual stops improving, when
+the linearised model predicted the reached residual to within the tolerance, or at the
+iteration cap. :func:`solve_ik_batch` fits B bodies at once (the fuser's per-tick call),
+solving their QPs as one batch; :func:`solve_ik` is the one-body form.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-import daqp
 import numpy as np
 from numpy.typing import NDArray
 
+from cometh.errors import ConfigError
+from cometh.fusion.boxqp import solve_box_qp_batch
+from cometh.fusion.kernels import qp_terms
+from cometh.fusion.qp import (
+    QPBatch,
+    QPProblem,
+    QPSolution,
+    StepBounds,
+    build_qp,
+    solve_box_qp,
+    step_bounds,
+    step_bounds_batch,
+)
 from cometh.model import BodyModel, Kinematics, LandmarkSet
+from cometh.model.batch import KinematicsBatch, fk_batch, integrate_batch
 
 __all__ = [
+    "QP_SOLVERS",
+    "IKBatchResult",
     "IKResult",
     "QPProblem",
     "QPSolution",
@@ -35,18 +43,14 @@ __all__ = [
     "build_qp",
     "solve_box_qp",
     "solve_ik",
+    "solve_ik_batch",
+    "solve_qp_batch",
     "step_bounds",
 ]
 
-
-@dataclass(frozen=True)
-class QPProblem:
-    """``min ½ xᵀ H x + gᵀ x`` s.t. ``lower ≤ x ≤ upper``; H (n, n), g, lower, upper (n,)."""
-
-    H: NDArray[np.float64]
-    g: NDArray[np.float64]
-    lower: NDArray[np.float64]
-    upper: NDArray[np.float64]
+QP_SOLVERS = ("active-set", "daqp")
+"""``active-set``: the batched warm-started solver of :mod:`cometh.fusion.boxqp` (DAQP as
+its fallback); ``daqp``: DAQP on each problem. Both return the exact QP solution."""
 
 
 @dataclass(frozen=True)
@@ -74,104 +78,161 @@ class IKResult:
     information: NDArray[np.float64] | None = None
 
 
-def build_qp(
-    jacobians: NDArray[np.floating],
-    residuals_m: NDArray[np.floating],
-    weights: NDArray[np.floating],
-    damping: float,
-    lower: NDArray[np.floating],
-    upper: NDArray[np.floating],
-    prior: float = 0.0,
-    dq_taken: NDArray[np.floating] | None = None,
-) -> QPProblem:
-    """Assemble the collapsed IK QP.
+@dataclass(frozen=True)
+class IKBatchResult:
+    """Outcome of :func:`solve_ik_batch` for B bodies: the fields of :class:`IKResult`
+    stacked — q (B, nq), iterations, residual, initial_residual, converged (B,), active
+    and information (B, nv) — and the landmark positions (B, n, 3) at the fitted q."""
 
-    With ``prior`` > 0 the cost also holds ``prior · ‖dq₀ + dq‖²``, a Gaussian prior
-    centred on the start of the fit (the Kalman prediction): unlike the per-step damping
-    it stays in the converged solution and keeps weakly observed DOFs from drifting.
+    q: NDArray[np.float64]
+    iterations: NDArray[np.int64]
+    residual: NDArray[np.float64]
+    initial_residual: NDArray[np.float64]
+    converged: NDArray[np.bool_]
+    active: NDArray[np.int8]
+    information: NDArray[np.float64]
+    positions_m: NDArray[np.float64]
+
+
+def solve_qp_batch(
+    qp: QPBatch, warm: NDArray[np.int8] | None, solver: str = "active-set"
+) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
+    """Solve B box QPs with ``solver`` (one of :data:`QP_SOLVERS`): (x, active), (B, n)."""
+    if solver == "active-set":
+        res = solve_box_qp_batch(qp.H, qp.g, qp.lower, qp.upper, warm)
+        return res.x, res.active
+    if solver == "daqp":
+        sols = [
+            solve_box_qp(QPProblem(qp.H[b], qp.g[b], qp.lower[b], qp.upper[b]),
+                         None if warm is None else warm[b])
+            for b in range(qp.g.shape[0])
+        ]  # fmt: skip
+        n = qp.g.shape[1]
+        x = np.array([s.x for s in sols]).reshape(-1, n)
+        return x, np.array([s.active for s in sols], dtype=np.int8).reshape(-1, n)
+    raise ConfigError(f"unknown QP solver {solver!r}; solvers: {', '.join(QP_SOLVERS)}")
+
+
+def _weighted(w: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Σ_k w_k ‖r_k‖² per body: w (B, n), r (B, n, 3) -> (B,)."""
+    return np.einsum("bn,bnc,bnc->b", w, r, r)
+
+
+def solve_ik_batch(
+    models: Sequence[BodyModel],
+    q0: NDArray[np.floating],
+    landmarks: LandmarkSet,
+    targets_m: NDArray[np.floating],
+    weights: NDArray[np.floating],
+    *,
+    dt_s: NDArray[np.floating] | None,
+    damping: float = 1.0,
+    prior: float = 0.0,
+    gamma: float = 1.0,
+    velocity_scale: float = 1.0,
+    max_iterations: int = 100,
+    tolerance_m: float = 1e-3,
+    warm: NDArray[np.int8] | None = None,
+    start: KinematicsBatch | None = None,
+    model_stop: bool = True,
+    solver: str = "active-set",
+) -> IKBatchResult:
+    """Fit B bodies, each iterating the QP from its ``q0`` until its weighted squared
+    residual converges; bodies that have stopped leave the batch.
 
     Args:
-        jacobians: (n, 3, nv) point Jacobians of the n observed keypoints.
-        residuals_m: (n, 3) weighted-mean target minus current position, r̄_k.
-        weights: (n,) total weight W_k of each keypoint (1/m²).
-        damping: Λ = damping · I.
-        lower, upper: (nv,) box on ``dq``.
-        dq_taken: (nv,) displacement already taken in this fit (for the prior).
+        models: B body models sharing one definition (the limits of the first are used).
+        q0: (B, nq) starting configurations (the Kalman predictions).
+        landmarks: the n landmarks that may have targets.
+        targets_m: (B, n, 3) weighted-mean target of each landmark (any finite value
+            where its weight is 0).
+        weights: (B, n) total weight of each landmark (1/m², ≥ 0; each body needs one > 0).
+        dt_s: (B,) real time since each body's last fit (velocity limits), or ``None``.
+        prior: weight of the prior on the total displacement (see
+            :func:`cometh.fusion.qp.build_qp_batch`).
+        tolerance_m: a body has converged when an iteration lowers its weighted RMS
+            keypoint residual ``sqrt(Σ W_k‖r_k‖² / Σ W_k)`` by less than this (m), or when
+            the residual it reached matches the linearised model's prediction to within
+            this (then the point minimises the true cost in the box and a further step
+            would not move).
+        warm: (B, nv) active bounds of the previous fits, to seed the QP solver.
+        start: positions and Jacobians of ``landmarks`` at ``q0`` when the caller has them.
+        model_stop: allow the model-agreement stop when ``dt_s`` is given; a first fit
+            from a rough guess always iterates on the residual alone.
+        solver: one of :data:`QP_SOLVERS`.
     """
-    J = np.asarray(jacobians, dtype=float)
-    n, _, nv = J.shape
-    sw = np.sqrt(np.asarray(weights, dtype=float))
-    Jw = (J * sw[:, None, None]).reshape(3 * n, nv)
-    rw = (np.asarray(residuals_m, dtype=float) * sw[:, None]).reshape(3 * n)
-    H = 2.0 * (Jw.T @ Jw)
-    H[np.diag_indices(nv)] += 2.0 * (damping + prior)
-    g = -2.0 * (Jw.T @ rw)
-    if prior > 0.0 and dq_taken is not None:
-        g += 2.0 * prior * np.asarray(dq_taken, dtype=float)
-    return QPProblem(H, g, np.asarray(lower, float), np.asarray(upper, float))
-
-
-@dataclass(frozen=True)
-class QPSolution:
-    """Solution ``x`` of a box QP and its active bounds (-1 lower, +1 upper, 0 free)."""
-
-    x: NDArray[np.float64]
-    active: NDArray[np.int8]
-
-
-def solve_box_qp(problem: QPProblem, warm: NDArray[np.int8] | None = None) -> QPSolution:
-    """Solve a box-constrained QP with DAQP (its simple-bounds form).
-
-    ``warm`` (active bounds of a previous, similar solve) seeds DAQP's working set.
-    """
-    H, g, lo, hi = problem.H, problem.g, problem.lower, problem.upper
-    n = g.size
-    sense = np.zeros(n, dtype=np.int32)
-    if warm is not None:
-        sense[warm > 0] = 1  # active at the upper bound
-        sense[warm < 0] = 3  # active at the lower bound
-    x, _, flag, _ = daqp.solve(H, g, np.zeros((0, n)), hi, lo, sense)
-    if flag < 1 and warm is not None:  # a stale working set: solve cold
-        x, _, flag, _ = daqp.solve(H, g, np.zeros((0, n)), hi, lo, np.zeros_like(sense))
-    if flag < 1:  # numerically infeasible box: fall back to the clipped Newton step
-        x = np.clip(np.linalg.solve(H, -g), lo, hi)
-    x = np.asarray(x, dtype=float)
-    span = 1e-12 * np.maximum(1.0, np.abs(x))
-    active = np.zeros(n, dtype=np.int8)
-    active[(x <= lo + span) & (lo < 0)] = -1
-    active[(x >= hi - span) & (hi > 0)] = 1
-    return QPSolution(x, active)
-
-
-@dataclass(frozen=True)
-class StepBounds:
-    """The box ``lower ≤ dq ≤ upper`` (nv,) on the next IK step."""
-
-    lower: NDArray[np.float64]
-    upper: NDArray[np.float64]
-
-
-def step_bounds(
-    body: BodyModel,
-    q: NDArray[np.floating],
-    dq_taken: NDArray[np.floating],
-    dt_s: float | None,
-    gamma: float,
-    velocity_scale: float,
-) -> StepBounds:
-    """The box on the next ``dq`` (see the module docstring); ``dt_s=None`` drops the
-    velocity limits (a body's first fit)."""
-    angles = np.asarray(q, dtype=float)[7:]
-    lo = np.full(body.nv, -np.inf)
-    hi = np.full(body.nv, np.inf)
-    lo[6:] = gamma * (body.lower_rad[6:] - angles)
-    hi[6:] = gamma * (body.upper_rad[6:] - angles)
-    if dt_s is not None:
-        lo = np.maximum(lo, velocity_scale * body.velocity_lower * dt_s - dq_taken)
-        hi = np.minimum(hi, velocity_scale * body.velocity_upper * dt_s - dq_taken)
-    lo = np.minimum(lo, 0.0)  # a joint outside its range may always move back or stay
-    hi = np.maximum(hi, 0.0)
-    return StepBounds(lo, hi)
+    n_b = len(models)
+    q = np.array(q0, dtype=float).reshape(n_b, -1)
+    T = np.asarray(targets_m, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    wsum = np.maximum(w.sum(axis=1), 1e-300)
+    kin = start if start is not None else fk_batch(models, q, landmarks, jacobians=True)
+    if kin.jacobians is None:
+        kin = fk_batch(models, q, landmarks, jacobians=True)
+    assert kin.jacobians is not None
+    pos, J = kin.positions_m.copy(), kin.jacobians.copy()
+    nv = J.shape[-1]
+    r = T - pos
+    cost = _weighted(w, r)
+    start_cost, fit = cost.copy(), cost.copy()
+    dq_taken = np.zeros((n_b, nv))
+    active = np.zeros((n_b, nv), dtype=np.int8) if warm is None else warm.astype(np.int8)
+    iters = np.zeros(n_b, dtype=np.int64)
+    converged = np.zeros(n_b, dtype=bool)
+    dt = None if dt_s is None else np.asarray(dt_s, dtype=float).reshape(n_b)
+    exact_ok = model_stop and dt is not None
+    live = np.arange(n_b)
+    rows, cols = np.nonzero(landmarks.support)
+    cols_ptr = np.searchsorted(rows, np.arange(len(landmarks.frames) + 1)).astype(np.int64)
+    cols = cols.astype(np.int64)
+    limits = models[0] if n_b else None
+    while live.size and limits is not None and iters[live[0]] < max_iterations:
+        box = step_bounds_batch(
+            limits, q[live], dq_taken[live], None if dt is None else dt[live],
+            gamma, velocity_scale,
+        )  # fmt: skip
+        # build_qp_batch, compiled and visiting only the columns that move each landmark
+        H = np.empty((live.size, nv, nv))
+        g = np.empty((live.size, nv))
+        qp_terms(
+            J[live], r[live], w[live], cols_ptr, cols, damping + prior, prior, dq_taken[live], H, g
+        )
+        lo, hi = box.lower, box.upper
+        if prior == 0.0:  # a DOF that moves no observed keypoint stays put: pin it at 0
+            still = ((w[live] > 0).astype(float) @ landmarks.support.astype(float)) == 0
+            lo[still] = 0.0
+            hi[still] = 0.0
+        qp = QPBatch(H, g, lo, hi)
+        dq, act = solve_qp_batch(qp, active[live], solver)
+        active[live] = act
+        sub = [models[i] for i in live.tolist()]
+        q_new = integrate_batch(sub, q[live], dq)
+        kin_new = fk_batch(sub, q_new, landmarks, jacobians=True)
+        assert kin_new.jacobians is not None
+        wl = w[live]
+        r_new = T[live] - kin_new.positions_m
+        fit_new = _weighted(wl, r_new)
+        fit_model = _weighted(wl, r[live] - np.einsum("bnci,bi->bnc", J[live], dq))
+        taken = dq_taken[live] + dq
+        cost_new = fit_new + prior * np.einsum("bi,bi->b", taken, taken)
+        iters[live] += 1
+        better = cost_new <= cost[live]  # else a linearisation overshoot: keep the iterate
+        converged[live[~better]] = True
+        idx = live[better]
+        gain = cost[idx] - cost_new[better]
+        q[idx], r[idx], J[idx] = q_new[better], r_new[better], kin_new.jacobians[better]
+        pos[idx], dq_taken[idx] = kin_new.positions_m[better], taken[better]
+        cost[idx], fit[idx] = cost_new[better], fit_new[better]
+        ws = wsum[idx]
+        now = np.sqrt(np.maximum(fit[idx], 0.0) / ws)
+        rms_gain = np.sqrt(np.maximum(fit[idx] + gain, 0.0) / ws) - now
+        stop = (rms_gain <= tolerance_m) | ~dq[better].any(axis=1)
+        if exact_ok:  # the model was exact: the new point already minimises the true cost
+            stop |= np.abs(now - np.sqrt(np.maximum(fit_model[better], 0.0) / ws)) <= tolerance_m
+        converged[idx[stop]] = True
+        live = idx[~stop]
+    info = np.einsum("bn,bnij,bnij->bj", w, J, J)
+    return IKBatchResult(q, iters, fit, start_cost, converged, active, info, pos)
 
 
 def solve_ik(
@@ -191,81 +252,24 @@ def solve_ik(
     warm: NDArray[np.int8] | None = None,
     start_kinematics: Kinematics | None = None,
     model_stop: bool = True,
+    solver: str = "active-set",
 ) -> IKResult:
-    """Iterate the QP from ``q0`` until the weighted squared residual converges.
-
-    Args:
-        landmarks: the n landmarks that have targets.
-        targets_m: (n, 3) weighted-mean target of each landmark.
-        weights: (n,) total weight of each landmark (positive).
-        dt_s: real time since the last fit (velocity limits), or ``None``.
-        prior: weight of the prior on the total displacement (see :func:`build_qp`).
-        tolerance_m: converged when an iteration lowers the weighted RMS keypoint residual
-            ``sqrt(Σ W_k‖r_k‖² / Σ W_k)`` by less than this (m), or when the residual it
-            reached matches the linearised model's prediction to within this (then the
-            point minimises the true cost in the box and a further step would not move).
-        warm: active bounds of a previous fit, to seed the QP solver.
-        start_kinematics: positions and Jacobians of ``landmarks`` at ``q0`` when the
-            caller has them already.
-        model_stop: allow the model-agreement stop (see ``tolerance_m``) when ``dt_s`` is
-            given; a first fit from a rough guess always iterates on the residual alone.
-    """
-    q = np.asarray(q0, dtype=float).copy()
-    T = np.asarray(targets_m, dtype=float)
-    w = np.asarray(weights, dtype=float)
-    wsum = float(w.sum())
-    dq_taken = np.zeros(body.nv)
-    kin = (
-        start_kinematics if start_kinematics is not None else body.fk(q, landmarks, jacobians=True)
-    )
-    J = kin.jacobians
-    if J is None:
-        J = body.fk(q, landmarks, jacobians=True).jacobians
-        assert J is not None
-    r = T - kin.positions_m
-    cost = float(np.sum(w * np.sum(r * r, axis=1)))
-    start = fit = cost
-    it, converged = 0, False
-    active = np.zeros(body.nv, dtype=np.int8) if warm is None else warm.copy()
-    while it < max_iterations:
-        box = step_bounds(body, q, dq_taken, dt_s, gamma, velocity_scale)
-        lo, hi = box.lower, box.upper
-        # DOFs that move no observed keypoint stay put (0 is always inside the box): the
-        # QP is solved over the others only.
-        moving = np.abs(J).sum(axis=(0, 1)) > 0.0
-        if prior > 0.0:
-            moving |= dq_taken != 0.0
-        cols = np.flatnonzero(moving)
-        qp = build_qp(J[:, :, cols], r, w, damping, lo[cols], hi[cols], prior, dq_taken[cols])
-        sol = solve_box_qp(qp, active[cols])
-        dq = np.zeros(body.nv)
-        dq[cols] = sol.x
-        active[:] = 0
-        active[cols] = sol.active
-        q_new = body.integrate(q, dq)
-        r_new = T - body.landmarks(q_new, landmarks)
-        fit_new = float(np.sum(w * np.sum(r_new * r_new, axis=1)))
-        r_model = r - J @ dq  # the residual the linearised model predicted
-        fit_model = float(np.sum(w * np.sum(r_model * r_model, axis=1)))
-        taken = dq_taken + dq
-        cost_new = fit_new + prior * float(taken @ taken)
-        it += 1
-        if cost_new > cost:  # linearisation overshoot: keep the better iterate
-            converged = True
-            break
-        gain = cost - cost_new
-        q, r, dq_taken = q_new, r_new, taken
-        cost, fit = cost_new, fit_new
-        rms_gain = np.sqrt(max(fit + gain, 0.0) / wsum) - np.sqrt(max(fit, 0.0) / wsum)
-        # The model was exact to within the tolerance: the new point already minimises the
-        # true cost in the box, and another step would not move it.
-        model_gap = abs(np.sqrt(max(fit, 0.0) / wsum) - np.sqrt(max(fit_model, 0.0) / wsum))
-        exact = model_stop and dt_s is not None and model_gap <= tolerance_m
-        if rms_gain <= tolerance_m or exact or not np.any(dq):
-            converged = True
-            break
-        if it < max_iterations:  # linearise again only when another step will be taken
-            J = body.fk(q, landmarks, jacobians=True).jacobians
-            assert J is not None
-    info = np.einsum("n,nij,nij->j", w, J, J)
-    return IKResult(q, it, fit, start, converged, active, info)
+    """:func:`solve_ik_batch` for one body: q0 (nq,), targets (n, 3), weights (n,)."""
+    start = None
+    if start_kinematics is not None and start_kinematics.jacobians is not None:
+        start = KinematicsBatch(
+            start_kinematics.positions_m[None], start_kinematics.jacobians[None]
+        )
+    res = solve_ik_batch(
+        [body], np.asarray(q0, dtype=float)[None], landmarks,
+        np.asarray(targets_m, dtype=float)[None], np.asarray(weights, dtype=float)[None],
+        dt_s=None if dt_s is None else np.array([dt_s]), damping=damping, prior=prior,
+        gamma=gamma, velocity_scale=velocity_scale, max_iterations=max_iterations,
+        tolerance_m=tolerance_m, warm=None if warm is None else np.asarray(warm)[None],
+        start=start, model_stop=model_stop, solver=solver,
+    )  # fmt: skip
+    return IKResult(
+        res.q[0], int(res.iterations[0]), float(res.residual[0]),
+        float(res.initial_residual[0]), bool(res.converged[0]), res.active[0],
+        res.information[0],
+    )  # fmt: skip

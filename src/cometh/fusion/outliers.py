@@ -106,9 +106,14 @@ def remove_outliers_batch(
     rel: float,
     abs_m: float,
     predicted_m: NDArray[np.floating] | None = None,
-    gate_m: float | None = None,
+    gate_m: float | NDArray[np.floating] | None = None,
+    scale: NDArray[np.floating] | None = None,
 ) -> OutlierBatch:
-    """:func:`remove_outliers` for D detections (D, K, 3) of one body, all at once.
+    """:func:`remove_outliers` for D detections (D, K, 3), all at once.
+
+    The detections may belong to different bodies: ``predicted_m`` is (K, 3) or one
+    prediction per detection (D, K, 3), ``gate_m`` a scalar or (D,) (inf: no gate), and
+    ``scale`` (D,) multiplies the bone lengths per detection (each body's stature).
 
     Each round removes, in every detection that still has an implausible bone, the
     keypoint of highest score ``#implausible − #plausible`` bones among those in an
@@ -123,13 +128,15 @@ def remove_outliers_batch(
         diff = x - np.asarray(predicted_m, dtype=float)
         far = np.sqrt(np.einsum("dkc,dkc->dk", diff, diff))
         if gate_m is not None:
-            gated = far > gate_m  # NaN compares False
+            gated = far > np.reshape(np.asarray(gate_m, dtype=float), (-1, 1))  # NaN: False
             removed |= gated
             x[gated] = np.nan
         far = np.clip(np.where(np.isfinite(far), far, 0.0), 0.0, 100.0)
     if bones.a.size == 0:
         return OutlierBatch(x, removed)
     ia, ib, length, incidence = bones.a, bones.b, bones.length_m, bones.incidence
+    if scale is not None:
+        length = np.asarray(scale, dtype=float)[:, None] * length  # (D, M)
     tol = np.maximum(rel * length, abs_m)
     for _ in range(n_kp):
         diff = x[:, ia] - x[:, ib]
@@ -139,7 +146,8 @@ def remove_outliers_batch(
         if rows.size == 0:
             break
         b = bad[rows].astype(float)
-        votes = (b - (err[rows] <= tol)) @ incidence + 1e-3 * far[rows]
+        plausible = err[rows] <= (tol[rows] if tol.ndim == 2 else tol)
+        votes = (b - plausible) @ incidence + 1e-3 * far[rows]
         score = np.where(b @ incidence > 0, votes, -np.inf)
         worst = np.argmax(score, axis=1)
         x[rows, worst] = np.nan

@@ -1,6 +1,6 @@
 """Pre-processing of device messages (paper 3.1): checks, filters and noise weights.
 
-A detection becomes an :class:`Observation` in the aggregator's internal landmark space:
+Detections become :class:`Observations` in the aggregator's internal landmark space:
 keypoints beyond the device's range (``max_range_m`` × ``range_scale``), below the
 minimum confidence or non-finite are dropped, detections with fewer than
 ``min_keypoints`` keypoints are dropped, and each keypoint gets the weight
@@ -10,6 +10,7 @@ the paper's identity weighting.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,33 +18,47 @@ from numpy.typing import NDArray
 
 from cometh.errors import CometError
 from cometh.fusion.config import FusionConfig
+from cometh.fusion.kernels import filter_detections
 from cometh.io import Device, Message
 from cometh.layouts import get_layout
 
-__all__ = ["Observation", "Preprocessed", "message_problem", "preprocess_message"]
-
-
-@dataclass
-class Observation:
-    """One pre-processed detection in the internal landmark space.
-
-    Attributes:
-        device: its device id.
-        keypoints_m: (N, 3) internal landmarks, NaN where not observed.
-        weights: (N,) weights in 1/m², 0 where not observed.
-    """
-
-    device: str
-    keypoints_m: NDArray[np.float64]
-    weights: NDArray[np.float64]
+__all__ = ["Observations", "message_problem", "preprocess_message", "preprocess_messages"]
 
 
 @dataclass(frozen=True)
-class Preprocessed:
-    """The usable detections of one message and how many were dropped."""
+class Observations:
+    """Pre-processed detections in the internal landmark space, stacked.
 
-    observations: list[Observation]
-    dropped: int
+    Attributes:
+        keypoints_m: (M, N, 3) internal landmarks, NaN where not observed.
+        weights: (M, N) weights in 1/m², 0 where not observed.
+        devices: (M,) the device id of each detection.
+        dropped: detections dropped for too few usable keypoints.
+    """
+
+    keypoints_m: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    devices: tuple[str, ...]
+    dropped: int = 0
+
+    @classmethod
+    def empty(cls, n_internal: int) -> Observations:
+        return cls(np.zeros((0, n_internal, 3)), np.zeros((0, n_internal)), ())
+
+    @classmethod
+    def concatenate(cls, parts: list[Observations], n_internal: int) -> Observations:
+        """The detections of several messages, in order."""
+        parts = [p for p in parts if p.devices]
+        if not parts:
+            return cls(cls.empty(n_internal).keypoints_m, cls.empty(n_internal).weights, ())
+        if len(parts) == 1:
+            return parts[0]
+        return cls(
+            np.concatenate([p.keypoints_m for p in parts]),
+            np.concatenate([p.weights for p in parts]),
+            tuple(d for p in parts for d in p.devices),
+            sum(p.dropped for p in parts),
+        )
 
 
 def preprocess_message(
@@ -52,7 +67,7 @@ def preprocess_message(
     config: FusionConfig,
     layout_index: NDArray[np.intp],
     n_internal: int,
-) -> Preprocessed:
+) -> Observations:
     """Filter and weight the detections of ``msg``.
 
     Args:
@@ -60,35 +75,65 @@ def preprocess_message(
         layout_index: for each keypoint of the message's layout, its internal index.
         n_internal: number of internal landmarks.
     """
+    return preprocess_messages([msg], [device], config, [layout_index], n_internal)
+
+
+def preprocess_messages(
+    messages: Sequence[Message],
+    devices: Sequence[Device | None],
+    config: FusionConfig,
+    layout_indices: Sequence[NDArray[np.intp]],
+    n_internal: int,
+) -> Observations:
+    """:func:`preprocess_message` for several messages at once (their detections in
+    order), by the compiled :func:`cometh.fusion.kernels.filter_detections`.
+
+    Args:
+        devices: each message's device from the rig, or ``None``.
+        layout_indices: for each message, the internal index of each layout keypoint.
+    """
     cfg = config
-    if not msg.detections:
-        return Preprocessed([], 0)
-    kp = np.stack([d.keypoints_m for d in msg.detections])  # (D, K, 3)
-    conf = np.stack([
-        d.confidence if d.confidence is not None else np.ones(kp.shape[1])
-        for d in msg.detections
-    ])  # fmt: skip
-    ok = np.isfinite(kp).all(axis=2) & (conf >= cfg.min_confidence) & (conf > 0)
-    dist = np.zeros(conf.shape)
-    if device is not None:
-        diff = kp - device.position_m
-        dist = np.sqrt(np.einsum("dkc,dkc->dk", diff, diff))
-        limit = device.max_range_m if device.max_range_m is not None else cfg.max_range_m
-        ok &= dist <= limit * cfg.range_scale  # NaN compares False
-    if cfg.weighting == "identity":
-        weight = ok.astype(float)
-    else:
-        sigma = cfg.noise_sigma0_m + cfg.noise_k_per_m * np.where(ok, dist, 0.0) ** 2
-        weight = np.where(ok, conf / sigma**2, 0.0)
-    enough = ok.sum(axis=1) >= max(cfg.min_keypoints, 1)
-    out = []
-    for d in np.flatnonzero(enough):
-        x = np.full((n_internal, 3), np.nan)
-        w = np.zeros(n_internal)
-        x[layout_index[ok[d]]] = kp[d, ok[d]]
-        w[layout_index] = weight[d]
-        out.append(Observation(msg.device, x, w))
-    return Preprocessed(out, int((~enough).sum()))
+    msgs = [(m, dev, li) for m, dev, li in zip(messages, devices, layout_indices, strict=True)
+            if m.detections]  # fmt: skip
+    if not msgs:
+        return Observations.empty(n_internal)
+    counts = [len(m.detections) for m, _, _ in msgs]
+    n_d = sum(counts)
+    n_k = max(len(li) for _, _, li in msgs)
+    kp = np.full((n_d, n_k, 3), np.nan)
+    conf = np.zeros((n_d, n_k))
+    index = np.zeros((n_d, n_k), dtype=np.int64)
+    centre = np.zeros((n_d, 3))
+    located = np.zeros(n_d, dtype=bool)
+    limit = np.full(n_d, np.inf)
+    r = 0
+    for (m, dev, li), c in zip(msgs, counts, strict=True):
+        k = len(li)
+        kp[r : r + c, :k] = [d.keypoints_m for d in m.detections]
+        conf[r : r + c, :k] = [
+            d.confidence if d.confidence is not None else np.ones(k) for d in m.detections
+        ]
+        index[r : r + c, :k] = li
+        if dev is not None:
+            centre[r : r + c] = dev.position_m
+            located[r : r + c] = True
+            rng = dev.max_range_m if dev.max_range_m is not None else cfg.max_range_m
+            limit[r : r + c] = rng * cfg.range_scale
+        r += c
+    x = np.full((n_d, n_internal, 3), np.nan)
+    w = np.zeros((n_d, n_internal))
+    enough = np.zeros(n_d, dtype=bool)
+    filter_detections(
+        kp, conf, centre, located, limit, index, cfg.min_confidence,
+        cfg.weighting == "identity", cfg.noise_sigma0_m, cfg.noise_k_per_m,
+        cfg.min_keypoints, x, w, enough,
+    )  # fmt: skip
+    devices_of = [m.device for (m, _, _), c in zip(msgs, counts, strict=True) for _ in range(c)]
+    use = enough.tolist()
+    return Observations(
+        x[enough], w[enough], tuple(d for d, u in zip(devices_of, use, strict=True) if u),
+        n_d - int(enough.sum()),
+    )  # fmt: skip
 
 
 def message_problem(msg: Message) -> str:

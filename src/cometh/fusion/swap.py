@@ -91,7 +91,8 @@ def correct_swaps(
     layout: str | Layout | tuple[str, ...],
     margin: float = 0.7,
 ) -> SwapBatch:
-    """:func:`correct_swap` for D detections (D, K, 3) of one body at once."""
+    """:func:`correct_swap` for D detections (D, K, 3) at once, against one predicted
+    pose (K, 3) or one per detection (D, K, 3)."""
     x = np.asarray(keypoints_m, dtype=float)
     p = np.asarray(predicted_m, dtype=float)
     perms = swap_permutations(layout)
@@ -99,7 +100,7 @@ def correct_swaps(
         return SwapBatch(x, ["none"] * x.shape[0])
     kinds = list(perms)
     cand = np.stack([x, *(x[:, perms[k]] for k in kinds)], axis=1)  # (D, 1 + S, K, 3)
-    diff = cand - p
+    diff = cand - (p[:, None] if p.ndim == 3 else p)
     d = np.sqrt(np.einsum("dskc,dskc->dsk", diff, diff))
     ok = np.isfinite(d)
     n = ok.sum(axis=2)

@@ -12,8 +12,9 @@ Pinocchio's ``q ⊕ dq``. Point Jacobians satisfy ``x(q ⊕ ε dq) = x(q) + ε J
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -22,6 +23,7 @@ from numpy.typing import NDArray
 from cometh.errors import ModelError
 from cometh.layouts import Layout, get_layout
 from cometh.model.definition import ModelDefinition, load_definition
+from cometh.model.tree import KinematicTree
 from cometh.model.urdf import landmark_link, to_urdf
 
 __all__ = ["ROOT_DOFS", "BodyModel", "Kinematics", "LandmarkSet", "fk_many"]
@@ -43,6 +45,11 @@ class LandmarkSet:
     frames: tuple[int, ...]  # Pinocchio frame id of each landmark
     parent_joints: NDArray[np.intp]  # (n,) Pinocchio joint id of each landmark's segment
     support: NDArray[np.bool_]  # (n, nv) tangent coordinates that move each landmark
+    index: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp))
+    """(n,) index of each landmark in the model definition."""
+    chain_ptr: NDArray[np.int64] = field(default_factory=lambda: np.zeros(1, np.int64))
+    chain: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    """The joints supporting landmark i are ``chain[chain_ptr[i]:chain_ptr[i + 1]]``."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,56 @@ class Kinematics:
 
     positions_m: NDArray[np.float64]
     jacobians: NDArray[np.float64] | None = None
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """Every placement that scaling rewrites, flattened: N = joints + landmark frames.
+
+    Placement i's translation (m) is ``h * scale[scale_of[i]] * unit[i]``, with ``h`` the
+    stature and ``scale`` the segment scales in definition order followed by 1 (for the
+    joints of the root's children, which only follow the stature).
+
+    Attributes:
+        joints: Pinocchio joint id of the first joint of each non-root segment.
+        frames: Pinocchio frame ids of every landmark's frames, landmark by landmark.
+        scale_of: (N,) index into ``scale`` of each placement, joints then frames.
+        unit: (N, 3) translation at unit stature and scale (fractions of stature).
+    """
+
+    joints: tuple[int, ...]
+    frames: tuple[int, ...]
+    scale_of: NDArray[np.intp]
+    unit: NDArray[np.float64]
+
+    @classmethod
+    def build(
+        cls, m: pin.Model, d: ModelDefinition, landmark_frames: Sequence[Sequence[int]]
+    ) -> _Geometry:
+        """From the model, its definition and the frame ids of each landmark (in order)."""
+        seg = {s.name: i for i, s in enumerate(d.segments)}
+        joints, frames, scale_of, unit = [], [], [], []
+        for s in d.segments:
+            if s.dofs:
+                joints.append(int(m.getJointId(s.dofs[0])))
+                scale_of.append(seg[s.parent] if s.parent else len(d.segments))
+                unit.append(s.origin)
+        for lm, fids in zip(d.landmarks, landmark_frames, strict=True):
+            for f in fids:
+                frames.append(int(f))
+                scale_of.append(seg[lm.segment])
+                unit.append(lm.offset)
+        return cls(
+            tuple(joints),
+            tuple(frames),
+            np.array(scale_of, dtype=np.intp),
+            np.array(unit, dtype=float).reshape(-1, 3),
+        )
+
+    def references(self, m: pin.Model) -> list[pin.SE3]:
+        """The model's placements, joints then frames: references into ``m``, not copies."""
+        jp, fr = m.jointPlacements, m.frames
+        return [jp[j] for j in self.joints] + [fr[f].placement for f in self.frames]
 
 
 class BodyModel:
@@ -105,10 +162,14 @@ class BodyModel:
             [m.getFrameId(landmark_link(lm.name)), m.getFrameId(landmark_link(lm.name) + "_joint")]
             for lm in d.landmarks
         ]
-        self._lm_seg = [lm.segment for lm in d.landmarks]
-        self._seg_joint = {s.name: m.getJointId(s.dofs[0]) for s in d.segments if s.dofs}
-        self._seg_parent = {s.name: s.parent for s in d.segments}
-        self._seg_unit = {s.name: np.asarray(s.origin, dtype=float) for s in d.segments}
+        self._geometry = _Geometry.build(m, d, self._lm_frames)
+        # Factor of each placement as last written into the model (NaN: to be written).
+        self._written = np.full(len(self._geometry.scale_of), np.nan)
+        self._refs: tuple[pin.Model, tuple[int, int], list[pin.SE3]] | None = None
+        # The placements as arrays, kept equal to the model's (for the compiled kinematics).
+        self._joint_t = np.array([m.jointPlacements[j].translation for j in range(m.njoints)])
+        self._lm_off = np.zeros((len(d.landmarks), 3))
+        self.tree = KinematicTree.of(m)
         self._support = np.zeros((m.njoints, self.nv), dtype=bool)
         for j in range(1, m.njoints):
             for a in m.supports[j]:
@@ -131,10 +192,7 @@ class BodyModel:
 
     def set_height(self, height_m: float) -> None:
         """Rescale the whole model to stature ``height_m``, keeping per-segment factors."""
-        if not np.isfinite(height_m) or height_m <= 0:
-            raise ModelError(f"height must be a positive number of metres, got {height_m}")
-        self._height = float(height_m)
-        self._apply_geometry()
+        self.set_geometry(height_m, {})
 
     def set_segment_scales(self, scales: Mapping[str, float]) -> None:
         """Set the scale factor of some segments (others keep theirs).
@@ -143,29 +201,83 @@ class BodyModel:
         — its landmarks and the joints of its child segments — by ``f``, without
         rebuilding the model (only placements are written).
         """
-        for name, f in scales.items():
-            if name not in self._scales:
-                raise ModelError(f"unknown segment {name!r}; segments: {', '.join(self._scales)}")
-            if not np.isfinite(f) or f <= 0:
-                raise ModelError(f"scale of segment {name!r} must be positive, got {f}")
-        self._scales.update({k: float(v) for k, v in scales.items()})
-        self._apply_geometry(set(scales))
+        self.set_geometry(self._height, scales)
 
-    def _apply_geometry(self, changed: set[str] | None = None) -> None:
-        """Write placements for the segments in ``changed`` (all when ``None``)."""
-        m, h = self.model, self._height
-        for seg, jid in self._seg_joint.items():
-            parent = self._seg_parent[seg]
-            if changed is not None and parent not in changed:
-                continue
-            f = h * self._scales[parent] if parent else h
-            m.jointPlacements[jid].translation = f * self._seg_unit[seg]
-        for i, seg in enumerate(self._lm_seg):
-            if changed is not None and seg not in changed:
-                continue
-            off = h * self._scales[seg] * self._lm_unit[i]
-            for fid in self._lm_frames[i]:
-                m.frames[fid].placement.translation = off
+    def set_geometry(self, height_m: float, scales: Mapping[str, float]) -> None:
+        """Set the stature (m) and the scale factor of some segments in one pass.
+
+        The same as ``set_height(height_m)`` then ``set_segment_scales(scales)`` (segments
+        not in ``scales`` keep their factor), but every argument is checked before
+        anything changes and each placement is written at most once — only those whose
+        offset changes.
+
+        Raises:
+            ModelError: ``height_m`` is not a positive number, a segment is unknown or
+                a scale is not a positive number; the model is then left unchanged.
+        """
+        if not math.isfinite(height_m) or height_m <= 0:
+            raise ModelError(f"height must be a positive number of metres, got {height_m}")
+        known = self._scales
+        for name, f in scales.items():
+            if name not in known:
+                raise ModelError(f"unknown segment {name!r}; segments: {', '.join(known)}")
+            if not math.isfinite(f) or f <= 0:
+                raise ModelError(f"scale of segment {name!r} must be positive, got {f}")
+        self._height = float(height_m)
+        for name, f in scales.items():
+            known[name] = float(f)
+        self._apply_geometry()
+
+    def _apply_geometry(self) -> None:
+        """Write the placements whose translation ``_height`` and ``_scales`` change."""
+        refs = self._placement_refs()
+        g = self._geometry
+        # Placement i's translation is factor[i] * unit[i] with factor[i] = h * its scale:
+        # the products h * s * unit of the former per-placement loop, in its order.
+        factor = (self._height * np.array([*self._scales.values(), 1.0]))[g.scale_of]
+        todo = np.flatnonzero(factor != self._written)
+        if not todo.size:
+            return
+        rows = factor[todo, None] * g.unit[todo]
+        for i, row in zip(todo.tolist(), rows, strict=True):
+            refs[i].translation = row
+        self._written = factor
+        n_j = len(g.joints)
+        placed = factor[:, None] * g.unit
+        self._joint_t[list(g.joints)] = placed[:n_j]
+        self._lm_off = placed[n_j::2].copy()  # each landmark's two frames share the offset
+
+    @property
+    def joint_translations_m(self) -> NDArray[np.float64]:
+        """(njoints, 3) translation of every joint placement, as in the Pinocchio model
+        (read-only use)."""
+        return self._joint_t
+
+    def landmark_offsets_m(self, landmarks: LandmarkSet) -> NDArray[np.float64]:
+        """(n, 3) offset of each landmark in its parent joint's frame (m)."""
+        return self._lm_off[landmarks.index]
+
+    def _placement_refs(self) -> list[pin.SE3]:
+        """References to the model's placements, in ``_Geometry`` order.
+
+        Writing through a kept reference is ~10x cheaper than through
+        ``m.frames[f].placement`` each time. The references point into the model's joint
+        and frame vectors, so they are fetched again (and every placement is then
+        rewritten) whenever the model object or its numbers of joints or frames changed,
+        since a vector may have moved; they are not pickled (``__getstate__``).
+        """
+        m = self.model
+        c = self._refs
+        if c is None or c[0] is not m or c[1] != (m.njoints, m.nframes):
+            self._refs = c = (m, (m.njoints, m.nframes), self._geometry.references(m))
+            self._written = np.full(len(self._geometry.scale_of), np.nan)
+        return c[2]
+
+    def __getstate__(self) -> dict[str, object]:
+        """State for pickle and deepcopy: all but the references into the model."""
+        state = self.__dict__.copy()
+        state["_refs"] = None
+        return state
 
     # ------------------------------------------------------------- configurations
     def dof_index(self, name: str) -> int:
@@ -230,7 +342,13 @@ class BodyModel:
             idx.append(self._lm_index[n])
         joints = self._lm_joint[idx]
         frames = tuple(self._lm_frames[i][0] for i in idx)
-        return LandmarkSet(tuple(names), frames, joints, self._support[joints])
+        m = self.model
+        chains = [[int(a) for a in m.supports[int(j)] if a > 0] for j in joints]
+        ptr = np.cumsum([0] + [len(c) for c in chains]).astype(np.int64)
+        chain = np.array([a for c in chains for a in c], dtype=np.int64)
+        return LandmarkSet(
+            tuple(names), frames, joints, self._support[joints], np.array(idx, np.intp), ptr, chain
+        )
 
     def fk(
         self,
@@ -278,7 +396,7 @@ class BodyModel:
     def copy(self) -> BodyModel:
         """An independent model with the same stature and segment scales."""
         other = BodyModel(self._height, self.definition)
-        other.set_segment_scales(self._scales)
+        other.set_geometry(self._height, self._scales)
         return other
 
 

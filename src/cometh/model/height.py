@@ -13,7 +13,7 @@ estimate costs the same after an hour as after a second.
 
 from __future__ import annotations
 
-from collections import deque
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,16 +56,30 @@ class HeightEstimate:
 
 @dataclass(frozen=True)
 class _BoneIndex:
-    """Every measurable landmark pair of a layout: endpoints (M,), bone of each (M,)."""
+    """Every measurable landmark pair of a layout (M of them, grouped by bone, in the
+    definition's order) and, per bone, its pairs (B bones, at most P pairs each).
+
+    Attributes:
+        names: (B,) the bones with at least one pair in the layout.
+        a, c: (M,) layout indices of each pair's ends.
+        bone: (M,) bone of each pair (non-decreasing).
+        ends: (2M,) ``a`` then ``c``, gathered at once.
+        pairs: (B, 1, P) pair indices of each bone, padded with 0 ...
+        real: (B, 1, P) ... where False.
+    """
 
     names: tuple[str, ...]
     a: NDArray[np.intp]
     c: NDArray[np.intp]
     bone: NDArray[np.intp]
+    ends: NDArray[np.intp]
+    pairs: NDArray[np.intp]
+    real: NDArray[np.bool_]
 
     @classmethod
     def build(cls, layout: Layout, definition: ModelDefinition) -> _BoneIndex:
-        names, a, c, bone = [], [], [], []
+        names: list[str] = []
+        a, c, bone = [], [], []
         for b in definition.bones:
             pairs = [(x, y) for x, y in b.pairs if x in layout and y in layout]
             if not pairs:
@@ -75,12 +89,21 @@ class _BoneIndex:
                 a.append(layout.index(x))
                 c.append(layout.index(y))
                 bone.append(len(names) - 1)
-        arr = [np.array(v, dtype=np.intp) for v in (a, c, bone)]
-        return cls(tuple(names), arr[0], arr[1], arr[2])
+        ai, ci, bi = (np.array(v, dtype=np.intp) for v in (a, c, bone))
+        counts = np.bincount(bi, minlength=len(names))
+        width = int(counts.max()) if len(names) else 0
+        table = np.zeros((len(names), 1, width), dtype=np.intp)
+        real = np.zeros((len(names), 1, width), dtype=bool)
+        for i, n in enumerate(counts.tolist()):
+            table[i, 0, :n] = np.flatnonzero(bi == i)
+            real[i, 0, :n] = True
+        return cls(tuple(names), ai, ci, bi, np.concatenate([ai, ci]), table, real)
 
     def lengths(self, kp: NDArray[np.float64]) -> NDArray[np.float64]:
         """(..., K, 3) keypoints -> (..., M) lengths, NaN where an end is missing."""
-        d = kp[..., self.a, :] - kp[..., self.c, :]
+        ends = kp.take(self.ends, axis=-2)
+        m = len(self.a)
+        d = ends[..., :m, :] - ends[..., m:, :]
         return np.sqrt(np.einsum("...i,...i->...", d, d))
 
 
@@ -131,6 +154,13 @@ def robust_length(samples_m: NDArray[np.floating], noise_std_m: float = 0.0) -> 
     return float(np.sqrt(max(float(np.mean(inl**2)) - 6.0 * noise_std_m**2, 0.25 * med**2)))
 
 
+def _median(values: list[float]) -> float:
+    """The median of a non-empty list of finite numbers, as ``np.median`` computes it."""
+    v = sorted(values)
+    k = len(v) // 2
+    return v[k] if len(v) % 2 else (v[k - 1] + v[k]) / 2
+
+
 def _combine(
     lengths: dict[str, float],
     definition: ModelDefinition,
@@ -138,19 +168,27 @@ def _combine(
     rel_tol: float,
     clip: float,
 ) -> HeightEstimate:
+    """The estimate from one length (m) per bone name.
+
+    Plain Python on these few numbers (numpy calls on scalars cost microseconds each),
+    but for the sum of the mean, left to numpy so that it adds in numpy's order.
+    """
     props = {b.name: b for b in definition.bones}
-    per_bone = {n: L / props[n].proportion for n, L in lengths.items() if np.isfinite(L)}
-    ok = {n: h for n, h in per_bone.items() if plausible_m[0] <= h <= plausible_m[1]}
+    per_bone = {n: L / props[n].proportion for n, L in lengths.items() if math.isfinite(L)}
+    lo, hi = plausible_m
+    ok = {n: h for n, h in per_bone.items() if lo <= h <= hi}
     if not ok:
         return HeightEstimate(float("nan"), per_bone, ())
-    med = float(np.median(list(ok.values())))
+    med = _median(list(ok.values()))
     used = tuple(n for n, h in ok.items() if abs(h - med) <= rel_tol * med)
     if not used:  # two estimates far apart: keep the one nearer the median
         used = (min(ok, key=lambda n: abs(ok[n] - med)),)
-    height = float(np.mean([ok[n] for n in used]))
+    # np.mean's reduction and division, without its Python overhead.
+    height = float(np.add.reduce([ok[n] for n in used])) / len(used)
+    s_lo, s_hi = 1.0 - clip, 1.0 + clip
     scales: dict[str, float] = {}
-    for n in ok:  # every plausible bone scales its segments, clipped around s_AVG
-        s = float(np.clip(ok[n] / height, 1.0 - clip, 1.0 + clip))
+    for n, h in ok.items():  # every plausible bone scales its segments, clipped around s_AVG
+        s = min(max(h / height, s_lo), s_hi)  # np.clip's result, for finite numbers
         for seg in props[n].segments:
             scales[seg] = s
     return HeightEstimate(height, per_bone, used, scales)
@@ -183,11 +221,52 @@ def estimate_height(
     return _combine(lengths, d, plausible_m, rel_tol, clip)
 
 
+def _row_medians(sorted_rows: NDArray[np.float64], n: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Median of the first ``n[i]`` (>= 1) entries of each row of ``sorted_rows`` (B, W),
+    sorted ascending: ``np.median`` of those entries, to the bit.
+
+    For odd ``n[i]`` both middles are the same entry x and ``(x + x) / 2`` is x exactly,
+    as long as ``2 x`` does not overflow: true of lengths, finite squares' square roots.
+    """
+    r = np.arange(len(n))
+    return (sorted_rows[r, (n - 1) // 2] + sorted_rows[r, n // 2]) / 2
+
+
+def _window_lengths(
+    windows: NDArray[np.float64], n: NDArray[np.intp], noise_std_m: float
+) -> NDArray[np.float64]:
+    """:func:`robust_length` (m) of each row of ``windows`` (B, W), to the bit.
+
+    Row i holds its ``n[i]`` (>= 1) samples (m), oldest first, then NaN. The medians are
+    vectorised; with ``noise_std_m > 0`` the mean of squares loops over the rows, to sum
+    the inliers in the order :func:`robust_length` does.
+    """
+    med = _row_medians(np.sort(windows, axis=1), n)
+    if noise_std_m <= 0.0:
+        return med
+    dev = np.abs(windows - med[:, None])  # NaN past each row's samples
+    mad = 1.4826 * _row_medians(np.sort(dev, axis=1), n)
+    mad[mad == 0.0] = 1e-9
+    inlier = dev <= 3.5 * mad[:, None]  # False on NaN
+    floor = (0.25 * med**2).tolist()
+    bias = 6.0 * noise_std_m**2
+    out = np.empty(len(n))
+    for i in range(len(n)):
+        inl = windows[i, inlier[i]]
+        # np.mean(inl**2): the same reduction, without np.mean's Python overhead.
+        out[i] = max(float(np.add.reduce(inl * inl)) / inl.size - bias, floor[i])
+    return np.sqrt(out)
+
+
 class HeightEstimator:
     """Running stature estimate over the last ``window`` measurements of each bone.
 
-    ``update`` adds one skeleton's bone lengths and returns the current estimate;
-    memory and cost are bounded by ``window`` whatever the stream length.
+    ``add`` / ``add_many`` append skeletons' bone lengths, ``estimate`` returns the
+    estimate from the current windows (``update`` does both). Each measured landmark
+    pair is one sample of its bone (the sides of a bone share its window, in the
+    definition's order, e.g. left then right), and a bone keeps its last ``window``
+    samples: memory (a (B, window) ring buffer, B the bones the layout measures) and
+    cost are bounded whatever the stream length.
     """
 
     def __init__(
@@ -207,20 +286,70 @@ class HeightEstimator:
         self.definition = definition or load_definition()
         self.plausible_m, self.rel_tol, self.clip = plausible_m, rel_tol, clip
         self.noise_std_m = noise_std_m
-        self._hist: dict[str, deque[float]] = {
-            b.name: deque(maxlen=window) for b in self.definition.bones
-        }
+        self.window = int(window)
         self._index = _BoneIndex.build(self.layout, self.definition)
+        n_bones = len(self._index.names)
+        # Ring buffer: sample t (0-based, per bone) of bone b is at [b, t % window], so
+        # [b, :min(count, window)] holds the bone's window; NaN elsewhere.
+        self._buf = np.full((n_bones, self.window), np.nan)
+        self._count = [0] * n_bones  # samples ever added, per bone
+        self._bone_of = self._index.bone.tolist()
+        self._row_start = np.arange(n_bones)[:, None] * self.window  # in _buf.ravel()
 
     def add(self, keypoints_m: NDArray[np.floating]) -> None:
-        """Add the bone lengths of one skeleton (K, 3) to the window."""
+        """Add the bone lengths of one skeleton (K, 3) (m) to the windows."""
         kp = np.asarray(keypoints_m, dtype=float)
         if kp.shape != (len(self.layout), 3):
             raise ModelError(f"keypoints of shape {kp.shape} do not fit ({len(self.layout)}, 3)")
-        d = self._index.lengths(kp)
-        names = self._index.names
-        for i in np.flatnonzero(np.isfinite(d)):
-            self._hist[names[self._index.bone[i]]].append(float(d[i]))
+        # A handful of samples: a plain loop beats a dozen numpy calls.
+        buf, count, w = self._buf, self._count, self.window
+        for length, b in zip(self._index.lengths(kp).tolist(), self._bone_of, strict=True):
+            if math.isfinite(length):
+                t = count[b]
+                buf[b, t % w] = length
+                count[b] = t + 1
+
+    def add_many(self, keypoints_m: NDArray[np.floating]) -> None:
+        """Add D skeletons (D, K, 3) (m) in order, as D calls of :meth:`add` would."""
+        kp = np.asarray(keypoints_m, dtype=float)
+        if kp.ndim != 3 or kp.shape[1:] != (len(self.layout), 3):
+            raise ModelError(f"keypoints of shape {kp.shape} do not fit (D, {len(self.layout)}, 3)")
+        ix, w = self._index, self.window
+        if not ix.names:
+            return
+        d = ix.lengths(kp)  # (D, M)
+        n_pairs = d.shape[1]
+        # Bone-major: row b lists bone b's measurements in stream order (skeleton, pair).
+        at = ix.pairs + np.arange(0, d.size, n_pairs)[:, None]  # (B, D, P) into d.ravel()
+        seq = d.ravel()[at]
+        ok = np.isfinite(seq) & ix.real
+        seq, ok = seq.reshape(len(at), -1), ok.reshape(len(at), -1)
+        rank = ok.cumsum(axis=1)  # 1-based rank of each finite sample in its row
+        before = np.array(self._count, dtype=np.intp)
+        t = rank + (before - 1)[:, None]  # its sample number in the bone's stream
+        count = before + rank[:, -1] if rank.size else before
+        if seq.shape[1] > w:  # a sample the same batch overwrites is not written
+            ok &= t >= (count - w)[:, None]
+        self._buf.reshape(-1)[(t % w + self._row_start)[ok]] = seq[ok]
+        self._count = count.tolist()
+
+    def samples(self, bone: str) -> NDArray[np.float64]:
+        """Bone ``bone``'s window: its last (at most ``window``) lengths (m), oldest first;
+        empty for a bone of the model that the layout does not measure."""
+        if bone not in self._index.names:
+            if any(b.name == bone for b in self.definition.bones):
+                return np.empty(0)
+            raise ModelError(f"unknown bone {bone!r}")
+        windows, n = self._windows()
+        i = self._index.names.index(bone)
+        return windows[i, : n[i]]
+
+    def _windows(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """Windows (B, window) oldest first, NaN past each bone's count; counts (B,)."""
+        w, count = self.window, np.array(self._count, dtype=np.intp)
+        start = np.where(count > w, count % w, 0)
+        cols = (start[:, None] + np.arange(w)) % w
+        return np.take_along_axis(self._buf, cols, axis=1), np.minimum(count, w)
 
     def update(self, keypoints_m: NDArray[np.floating]) -> HeightEstimate:
         """Add one skeleton (K, 3) and return the running estimate."""
@@ -228,10 +357,17 @@ class HeightEstimator:
         return self.estimate()
 
     def estimate(self) -> HeightEstimate:
-        """The estimate from the bone lengths in the window."""
-        lengths = {
-            n: robust_length(np.fromiter(h, float), self.noise_std_m)
-            for n, h in self._hist.items()
-            if h
-        }
+        """The estimate from the bone lengths in the windows."""
+        count = np.array(self._count, dtype=np.intp)
+        have = count > 0
+        names = [n for n, k in zip(self._index.names, self._count, strict=True) if k]
+        lengths: dict[str, float] = {}
+        if names and self.noise_std_m <= 0.0:  # the median: order in the window is moot
+            n = np.minimum(count[have], self.window)
+            med = _window_lengths(self._buf[have], n, 0.0)
+            lengths = dict(zip(names, med.tolist(), strict=True))
+        elif names:
+            windows, n = self._windows()
+            robust = _window_lengths(windows[have], n[have], self.noise_std_m)
+            lengths = dict(zip(names, robust.tolist(), strict=True))
         return _combine(lengths, self.definition, self.plausible_m, self.rel_tol, self.clip)

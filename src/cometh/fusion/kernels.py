@@ -1,0 +1,289 @@
+"""Compiled (numba) per-tick kernels of the fuser: association cost and detection cleaning.
+
+Each kernel computes exactly what its numpy reference computes — the tests hold them
+equal on random inputs — but without numpy's per-call overhead, which dominates on the
+fuser's small arrays (12 keypoints × 3 coordinates, a few dozen detections per tick):
+
+- :func:`kappa2_cost` — :func:`cometh.fusion.association.association_cost`, optionally
+  the minimum over a whole-skeleton left/right swap;
+- :func:`clean_rows` — :func:`cometh.fusion.swap.correct_swaps` (for the rows of
+  confirmed bodies) followed by :func:`cometh.fusion.outliers.remove_outliers_batch`;
+- :func:`qp_terms` — :func:`cometh.fusion.qp.build_qp_batch`'s H and g;
+- :func:`ca_predict`, :func:`kalman_correct` — :func:`cometh.fusion.kalman.predict` and
+  :func:`cometh.fusion.kalman.update`, in place.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ca_predict", "clean_rows", "kalman_correct", "kappa2_cost", "qp_terms"]
+
+
+@numba.njit(cache=True)
+def _kappa2(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: int,
+            perm: NDArray[np.int64]) -> float:  # fmt: skip  # pragma: no cover - compiled
+    first = np.inf
+    second = np.inf
+    for k in range(det.shape[1]):
+        kk = perm[k] if perm.shape[0] > 0 else k
+        dx = pred[b, k, 0] - det[j, kk, 0]
+        dy = pred[b, k, 1] - det[j, kk, 1]
+        dz = pred[b, k, 2] - det[j, kk, 2]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if not np.isfinite(d):
+            continue
+        if d < first:
+            second = first
+            first = d
+        elif d < second:
+            second = d
+    return second if np.isfinite(second) else first
+
+
+@numba.njit(cache=True)
+def kappa2_cost(
+    det: NDArray[np.float64], pred: NDArray[np.float64], perm: NDArray[np.int64]
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """Cost (B, D): κ₂ between predictions (B, K, 3) and detections (D, K, 3); with a
+    permutation ``perm`` (K,) (or an empty array) the minimum with the permuted detection."""
+    n_b, n_d = pred.shape[0], det.shape[0]
+    out = np.empty((n_b, n_d))
+    empty = np.empty(0, dtype=np.int64)
+    for b in range(n_b):
+        for j in range(n_d):
+            c = _kappa2(det, j, pred, b, empty)
+            if perm.shape[0] > 0:
+                c = min(c, _kappa2(det, j, pred, b, perm))
+            out[b, j] = c
+    return out
+
+
+@numba.njit(cache=True)
+def clean_rows(
+    x: NDArray[np.float64],  # (R, K, 3) detections, cleaned in place
+    pred: NDArray[np.float64],  # (R, K, 3) prediction of each row's body
+    confirmed: NDArray[np.bool_],  # (R,) swaps and gate apply
+    perms: NDArray[np.int64],  # (S, K) left/right permutations
+    margin: float,
+    gate_m: float,
+    bone_a: NDArray[np.int64],  # (M,)
+    bone_b: NDArray[np.int64],
+    length_m: NDArray[np.float64],  # (R, M) expected length of each bone per row
+    rel: float,
+    abs_m: float,
+    removed: NDArray[np.bool_],  # out (R, K)
+    swapped: NDArray[np.int64],  # out (R,) index of the applied permutation, or -1
+) -> None:  # pragma: no cover - compiled
+    n_r, n_k = x.shape[0], x.shape[1]
+    n_m = bone_a.shape[0]
+    n_s = perms.shape[0]
+    tmp = np.empty((n_k, 3))
+    far = np.empty(n_k)
+    err = np.empty(n_m)
+    score = np.empty(n_k)
+    touched = np.empty(n_k)
+    for r in range(n_r):
+        swapped[r] = -1
+        removed[r, :] = False
+        if confirmed[r] and n_s > 0:  # undo the cheapest swap if clearly better
+            costs = np.empty(n_s + 1)
+            for s in range(n_s + 1):
+                tot, cnt = 0.0, 0
+                for k in range(n_k):
+                    kk = k if s == 0 else perms[s - 1, k]
+                    dx = x[r, kk, 0] - pred[r, k, 0]
+                    dy = x[r, kk, 1] - pred[r, k, 1]
+                    dz = x[r, kk, 2] - pred[r, k, 2]
+                    d = np.sqrt(dx * dx + dy * dy + dz * dz)
+                    if np.isfinite(d):
+                        tot += d
+                        cnt += 1
+                costs[s] = tot / cnt if cnt > 0 else np.inf
+            best = 1
+            for s in range(2, n_s + 1):
+                if costs[s] < costs[best]:
+                    best = s
+            if costs[best] < margin * costs[0]:
+                swapped[r] = best - 1
+                for k in range(n_k):
+                    for c in range(3):
+                        tmp[k, c] = x[r, perms[best - 1, k], c]
+                x[r] = tmp
+        for k in range(n_k):
+            dx = x[r, k, 0] - pred[r, k, 0]
+            dy = x[r, k, 1] - pred[r, k, 1]
+            dz = x[r, k, 2] - pred[r, k, 2]
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if confirmed[r] and d > gate_m:
+                removed[r, k] = True
+                x[r, k, :] = np.nan
+            far[k] = min(max(d, 0.0), 100.0) if np.isfinite(d) else 0.0
+        for _ in range(n_k):
+            any_bad = False
+            for m in range(n_m):
+                dx = x[r, bone_a[m], 0] - x[r, bone_b[m], 0]
+                dy = x[r, bone_a[m], 1] - x[r, bone_b[m], 1]
+                dz = x[r, bone_a[m], 2] - x[r, bone_b[m], 2]
+                err[m] = abs(np.sqrt(dx * dx + dy * dy + dz * dz) - length_m[r, m])
+                tol = max(rel * length_m[r, m], abs_m)
+                if err[m] > tol:
+                    any_bad = True
+            if not any_bad:
+                break
+            score[:] = 0.0
+            touched[:] = 0.0
+            for m in range(n_m):
+                tol = max(rel * length_m[r, m], abs_m)
+                v = 1.0 if err[m] > tol else (-1.0 if err[m] <= tol else 0.0)
+                score[bone_a[m]] += v
+                score[bone_b[m]] += v
+                if err[m] > tol:
+                    touched[bone_a[m]] += 1.0
+                    touched[bone_b[m]] += 1.0
+            worst, best_score = -1, -np.inf
+            for k in range(n_k):
+                if touched[k] > 0:
+                    sk = score[k] + 1e-3 * far[k]
+                    if sk > best_score or worst < 0:
+                        worst, best_score = k, sk
+            x[r, worst, :] = np.nan
+            removed[r, worst] = True
+
+
+@numba.njit(cache=True)
+def qp_terms(
+    J: NDArray[np.float64],  # (B, n, 3, nv) point Jacobians
+    r: NDArray[np.float64],  # (B, n, 3) residuals r̄_k
+    w: NDArray[np.float64],  # (B, n) weights W_k
+    cols_ptr: NDArray[np.int64],  # (n + 1,) CSR pointers of the columns moving landmark k
+    cols: NDArray[np.int64],
+    diag: float,  # damping + prior
+    prior: float,
+    dq_taken: NDArray[np.float64],  # (B, nv)
+    H: NDArray[np.float64],  # out (B, nv, nv)
+    g: NDArray[np.float64],  # out (B, nv)
+) -> None:  # pragma: no cover - compiled
+    """``H = 2(Σ_k W_k J_kᵀJ_k + diag·I)``, ``g = −2 Σ_k W_k J_kᵀ r̄_k + 2 prior dq₀``
+    (:func:`cometh.fusion.qp.build_qp_batch`), visiting only the columns that move each
+    landmark (the others of ``J_k`` are zero)."""
+    n_b, n, nv = J.shape[0], J.shape[1], J.shape[3]
+    for b in range(n_b):
+        H[b] = 0.0
+        g[b] = 0.0
+        for k in range(n):
+            wk = w[b, k]
+            if wk <= 0.0:
+                continue
+            for ii in range(cols_ptr[k], cols_ptr[k + 1]):
+                i = cols[ii]
+                a0, a1, a2 = J[b, k, 0, i] * wk, J[b, k, 1, i] * wk, J[b, k, 2, i] * wk
+                g[b, i] -= 2.0 * (a0 * r[b, k, 0] + a1 * r[b, k, 1] + a2 * r[b, k, 2])
+                for jj in range(ii, cols_ptr[k + 1]):
+                    j = cols[jj]
+                    H[b, i, j] += 2.0 * (
+                        a0 * J[b, k, 0, j] + a1 * J[b, k, 1, j] + a2 * J[b, k, 2, j]
+                    )
+        for i in range(nv):
+            H[b, i, i] += 2.0 * diag
+            g[b, i] += 2.0 * prior * dq_taken[b, i]
+            for j in range(i + 1, nv):  # the upper triangle was accumulated (cols sorted)
+                H[b, j, i] = H[b, i, j]
+
+
+@numba.njit(cache=True)
+def ca_predict(
+    x: NDArray[np.float64],  # (B, n, 3) in/out
+    P: NDArray[np.float64],  # (B, n, 3, 3) in/out
+    dt_s: NDArray[np.float64],  # (B,)
+    process_noise: NDArray[np.float64],  # (B,)
+) -> None:  # pragma: no cover - compiled
+    """:func:`cometh.fusion.kalman.predict` in place, one step and noise per batch entry."""
+    F = np.zeros((3, 3))
+    FP = np.empty((3, 3))
+    for b in range(x.shape[0]):
+        a = dt_s[b]
+        F[0, 0] = F[1, 1] = F[2, 2] = 1.0
+        F[0, 1] = F[1, 2] = a
+        F[0, 2] = 0.5 * a * a
+        for i in range(x.shape[1]):
+            x0, x1, x2 = x[b, i, 0], x[b, i, 1], x[b, i, 2]
+            x[b, i, 0] = x0 + F[0, 1] * x1 + F[0, 2] * x2
+            x[b, i, 1] = x1 + F[1, 2] * x2
+            for r in range(3):
+                for c in range(3):
+                    FP[r, c] = (
+                        F[r, 0] * P[b, i, 0, c] + F[r, 1] * P[b, i, 1, c] + F[r, 2] * P[b, i, 2, c]
+                    )
+            for r in range(3):
+                for c in range(3):
+                    P[b, i, r, c] = FP[r, 0] * F[c, 0] + FP[r, 1] * F[c, 1] + FP[r, 2] * F[c, 2]
+                P[b, i, r, r] += process_noise[b]
+
+
+@numba.njit(cache=True)
+def kalman_correct(
+    x: NDArray[np.float64],  # (B, n, 3) in/out
+    P: NDArray[np.float64],  # (B, n, 3, 3) in/out
+    z: NDArray[np.float64],  # (B, n) measured values
+    r: NDArray[np.float64],  # (B, n) measurement noise
+) -> None:  # pragma: no cover - compiled
+    """:func:`cometh.fusion.kalman.update` in place (every DOF measured)."""
+    K = np.empty(3)
+    for b in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            s = P[b, i, 0, 0] + r[b, i]
+            for k in range(3):
+                K[k] = P[b, i, k, 0] / s
+            innov = z[b, i] - x[b, i, 0]
+            p0 = P[b, i, 0].copy()
+            for k in range(3):
+                x[b, i, k] += K[k] * innov
+                for c in range(3):
+                    P[b, i, k, c] -= K[k] * p0[c]
+
+
+@numba.njit(cache=True)
+def filter_detections(
+    kp: NDArray[np.float64],  # (D, K, 3) keypoints of the message layouts
+    conf: NDArray[np.float64],  # (D, K)
+    centre: NDArray[np.float64],  # (D, 3) camera centre of each detection
+    located: NDArray[np.bool_],  # (D,) whether the camera centre is known
+    limit_m: NDArray[np.float64],  # (D,) range limit (already scaled)
+    index: NDArray[np.int64],  # (D, K) internal landmark of each keypoint
+    min_confidence: float,
+    identity: bool,
+    sigma0_m: float,
+    k_per_m: float,
+    min_keypoints: int,
+    x: NDArray[np.float64],  # out (D, N, 3), NaN-filled by the caller
+    w: NDArray[np.float64],  # out (D, N), zero-filled by the caller
+    enough: NDArray[np.bool_],  # out (D,)
+) -> None:  # pragma: no cover - compiled
+    """The keypoint filters and weights of :func:`cometh.fusion.preprocess.preprocess_messages`."""
+    for d in range(kp.shape[0]):
+        count = 0
+        for k in range(kp.shape[1]):
+            px, py, pz = kp[d, k, 0], kp[d, k, 1], kp[d, k, 2]
+            c = conf[d, k]
+            if not (np.isfinite(px) and np.isfinite(py) and np.isfinite(pz)):
+                continue
+            if not (c >= min_confidence and c > 0.0):
+                continue
+            dist = 0.0
+            if located[d]:
+                dx, dy, dz = px - centre[d, 0], py - centre[d, 1], pz - centre[d, 2]
+                dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+                if not dist <= limit_m[d]:
+                    continue
+            j = index[d, k]
+            x[d, j, 0], x[d, j, 1], x[d, j, 2] = px, py, pz
+            if identity:
+                w[d, j] = 1.0
+            else:
+                sigma = sigma0_m + k_per_m * dist * dist
+                w[d, j] = c / (sigma * sigma)
+            count += 1
+        enough[d] = count >= max(min_keypoints, 1)

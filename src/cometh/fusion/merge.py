@@ -1,0 +1,94 @@
+"""Cleaning and merging of the tick's detections into one target set per body.
+
+For the R detections assigned to B bodies in a tick (paper 3.3.1, done as one batch):
+a confirmed body's detections are first un-swapped left/right against its prediction
+(:func:`cometh.fusion.swap.correct_swaps`), then implausible keypoints are removed
+(:func:`cometh.fusion.outliers.remove_outliers_batch`: bones against the body's stature,
+and, for a confirmed body, the prediction gate) — both by the compiled
+:func:`cometh.fusion.kernels.clean_rows`, which computes the same. The remaining
+keypoints of a body's detections are merged into one target per keypoint, the weighted
+mean
+
+    x̄_bk = Σ_r w_rk x_rk / W_bk,   W_bk = Σ_r w_rk   (r over body b's detections),
+
+which with the total weight W_bk is all the collapsed IK QP needs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cometh.fusion.config import FusionConfig
+from cometh.fusion.kernels import clean_rows
+from cometh.fusion.outliers import BoneSet
+from cometh.fusion.swap import swap_permutations
+
+__all__ = ["MergedTargets", "merge_detections"]
+
+
+@dataclass(frozen=True)
+class MergedTargets:
+    """Per-body targets of one tick.
+
+    Attributes:
+        targets_m: (B, N, 3) weighted-mean target of each keypoint, 0 where unseen.
+        weights: (B, N) total weight W_bk (1/m²), 0 where unseen.
+        cleaned_m: (R, N, 3) the cleaned detections (NaN where removed or missing).
+        swaps: detections un-swapped; removed: keypoints removed as outliers.
+    """
+
+    targets_m: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    cleaned_m: NDArray[np.float64]
+    swaps: int
+    removed: int
+
+
+def merge_detections(
+    keypoints_m: NDArray[np.floating],
+    weights: NDArray[np.floating],
+    owner: NDArray[np.intp],
+    predicted_m: NDArray[np.floating],
+    confirmed: NDArray[np.bool_],
+    heights_m: NDArray[np.floating],
+    names: tuple[str, ...],
+    bones: BoneSet,
+    config: FusionConfig,
+) -> MergedTargets:
+    """Clean the detections and merge them per body.
+
+    Args:
+        keypoints_m: (R, N, 3) detections, NaN where missing; weights: (R, N).
+        owner: (R,) index in 0..B-1 of each detection's body.
+        predicted_m: (B, N, 3) each body's predicted pose; confirmed: (B,) its status.
+        heights_m: (B,) each body's stature (scales ``bones``, given per metre).
+        names: the N keypoint names (for the left/right permutations).
+    """
+    cfg = config
+    x = np.array(keypoints_m, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    n_b, n_r = predicted_m.shape[0], x.shape[0]
+    pred = np.ascontiguousarray(np.asarray(predicted_m, dtype=float)[owner])
+    conf = np.ascontiguousarray(np.asarray(confirmed, dtype=bool)[owner])
+    perms = swap_permutations(names)
+    perm_rows = np.array([perms[k] for k in perms], dtype=np.int64).reshape(len(perms), -1)
+    lengths = np.asarray(heights_m, dtype=float)[owner, None] * bones.length_m
+    removed = np.zeros(x.shape[:2], dtype=bool)
+    swapped = np.zeros(n_r, dtype=np.int64)
+    clean_rows(
+        x, pred, conf, perm_rows, cfg.swap_margin, cfg.keypoint_gate_m, bones.a, bones.b,
+        lengths, cfg.bone_tolerance, cfg.bone_tolerance_m, removed, swapped,
+    )  # fmt: skip
+    ok = np.isfinite(x).all(axis=2) & (w > 0)
+    w = np.where(ok, w, 0.0)
+    one_hot = np.zeros((n_b, x.shape[0]))
+    one_hot[owner, np.arange(x.shape[0])] = 1.0
+    wsum = one_hot @ w
+    xw = np.where(ok[:, :, None], x, 0.0) * w[:, :, None]
+    xsum = (one_hot @ xw.reshape(x.shape[0], -1)).reshape(n_b, -1, 3)
+    seen = wsum > 0
+    targets = np.where(seen[:, :, None], xsum / np.where(seen, wsum, 1.0)[:, :, None], 0.0)
+    return MergedTargets(targets, wsum, x, int((swapped >= 0).sum()), int(removed.sum()))

@@ -1,0 +1,134 @@
+"""Compiled forward kinematics of the body tree (numba), for many bodies per call.
+
+The fuser evaluates the kinematics of every tracked body several times per tick; done
+through Pinocchio's Python bindings most of that time is call overhead (about 1 µs per
+frame read), so the per-tick loop uses this kernel and Pinocchio stays the model's
+reference (the tests hold the two equal to rounding).
+
+Joint j of the tree has a parent joint, a fixed placement ``(R0_j, t_j)`` in its parent's
+frame and a motion: a free flyer (position ``q[0:3]`` and unit quaternion ``q[3:7]`` =
+(x, y, z, w)) or a rotation by ``q_j`` about a unit axis ``u_j`` of its own frame. With
+the parent's world placement ``(R_p, o_p)``:
+
+    R_j = R_p R0_j R_motion,   o_j = o_p + R_p (t_j + p_motion).
+
+A landmark fixed at offset ``c`` in joint j's frame is at ``p = o_j + R_j c``; its point
+Jacobian column for an ancestor revolute joint k is ``(R_k u_k) × (p − o_k)``, and for the
+free flyer (tangent = linear and angular velocity in the pelvis frame) ``R_k e_i`` and
+``(R_k e_i) × (p − o_k)``, i = x, y, z — Pinocchio's conventions.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["fk_kernel"]
+
+
+@numba.njit(cache=True, fastmath=False)
+def fk_kernel(
+    q: NDArray[np.float64],  # (B, nq)
+    parents: NDArray[np.int64],  # (nj,) parent joint (joint 0 is the world)
+    free: NDArray[np.bool_],  # (nj,) free-flyer joints
+    axes: NDArray[np.float64],  # (nj, 3) revolute axes, local
+    rot0: NDArray[np.float64],  # (nj, 3, 3) placement rotations
+    trans: NDArray[np.float64],  # (B, nj, 3) placement translations, per body
+    idx_q: NDArray[np.int64],  # (nj,)
+    idx_v: NDArray[np.int64],  # (nj,)
+    lm_joint: NDArray[np.int64],  # (n,) parent joint of each landmark
+    lm_off: NDArray[np.float64],  # (B, n, 3) offsets in the parent joint frame
+    chain_ptr: NDArray[np.int64],  # (n + 1,) CSR pointers into chain
+    chain: NDArray[np.int64],  # supporting joints of each landmark
+    pos: NDArray[np.float64],  # out (B, n, 3)
+    jac: NDArray[np.float64],  # out (B, n, 3, nv), or shape (0, 0, 0, 0) for none
+) -> None:  # pragma: no cover - compiled
+    n_b = q.shape[0]
+    nj = parents.shape[0]
+    n = lm_joint.shape[0]
+    want_jac = jac.shape[0] > 0
+    R = np.empty((nj, 3, 3))
+    o = np.empty((nj, 3))
+    Rm = np.empty((3, 3))
+    A = np.empty((3, 3))
+    t = np.empty(3)
+    R[0] = 0.0
+    R[0, 0, 0] = R[0, 1, 1] = R[0, 2, 2] = 1.0
+    o[0] = 0.0
+    for b in range(n_b):
+        for j in range(1, nj):
+            p = parents[j]
+            qi = idx_q[j]
+            if free[j]:
+                x, y, z, w = q[b, qi + 3], q[b, qi + 4], q[b, qi + 5], q[b, qi + 6]
+                Rm[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+                Rm[0, 1] = 2.0 * (x * y - z * w)
+                Rm[0, 2] = 2.0 * (x * z + y * w)
+                Rm[1, 0] = 2.0 * (x * y + z * w)
+                Rm[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+                Rm[1, 2] = 2.0 * (y * z - x * w)
+                Rm[2, 0] = 2.0 * (x * z - y * w)
+                Rm[2, 1] = 2.0 * (y * z + x * w)
+                Rm[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+                for r in range(3):
+                    t[r] = trans[b, j, r]
+                    for cc in range(3):
+                        t[r] += rot0[j, r, cc] * q[b, qi + cc]
+            else:
+                th = q[b, qi]
+                c, s = np.cos(th), np.sin(th)
+                ux, uy, uz = axes[j, 0], axes[j, 1], axes[j, 2]
+                k = 1.0 - c
+                Rm[0, 0] = c + k * ux * ux
+                Rm[0, 1] = k * ux * uy - s * uz
+                Rm[0, 2] = k * ux * uz + s * uy
+                Rm[1, 0] = k * ux * uy + s * uz
+                Rm[1, 1] = c + k * uy * uy
+                Rm[1, 2] = k * uy * uz - s * ux
+                Rm[2, 0] = k * ux * uz - s * uy
+                Rm[2, 1] = k * uy * uz + s * ux
+                Rm[2, 2] = c + k * uz * uz
+                t[0], t[1], t[2] = trans[b, j, 0], trans[b, j, 1], trans[b, j, 2]
+            for r in range(3):
+                for cc in range(3):
+                    A[r, cc] = R[p, r, 0] * rot0[j, 0, cc] + R[p, r, 1] * rot0[j, 1, cc]
+                    A[r, cc] += R[p, r, 2] * rot0[j, 2, cc]
+            for r in range(3):
+                o[j, r] = o[p, r] + R[p, r, 0] * t[0] + R[p, r, 1] * t[1] + R[p, r, 2] * t[2]
+                for cc in range(3):
+                    R[j, r, cc] = A[r, 0] * Rm[0, cc] + A[r, 1] * Rm[1, cc] + A[r, 2] * Rm[2, cc]
+        for i in range(n):
+            j = lm_joint[i]
+            for r in range(3):
+                pos[b, i, r] = (
+                    o[j, r]
+                    + R[j, r, 0] * lm_off[b, i, 0]
+                    + R[j, r, 1] * lm_off[b, i, 1]
+                    + R[j, r, 2] * lm_off[b, i, 2]
+                )
+            if not want_jac:
+                continue
+            jac[b, i, :, :] = 0.0
+            for m in range(chain_ptr[i], chain_ptr[i + 1]):
+                k = chain[m]
+                dx = pos[b, i, 0] - o[k, 0]
+                dy = pos[b, i, 1] - o[k, 1]
+                dz = pos[b, i, 2] - o[k, 2]
+                v = idx_v[k]
+                if free[k]:
+                    for e in range(3):
+                        ax, ay, az = R[k, 0, e], R[k, 1, e], R[k, 2, e]
+                        jac[b, i, 0, v + e] = ax
+                        jac[b, i, 1, v + e] = ay
+                        jac[b, i, 2, v + e] = az
+                        jac[b, i, 0, v + 3 + e] = ay * dz - az * dy
+                        jac[b, i, 1, v + 3 + e] = az * dx - ax * dz
+                        jac[b, i, 2, v + 3 + e] = ax * dy - ay * dx
+                else:
+                    ax = R[k, 0, 0] * axes[k, 0] + R[k, 0, 1] * axes[k, 1] + R[k, 0, 2] * axes[k, 2]
+                    ay = R[k, 1, 0] * axes[k, 0] + R[k, 1, 1] * axes[k, 1] + R[k, 1, 2] * axes[k, 2]
+                    az = R[k, 2, 0] * axes[k, 0] + R[k, 2, 1] * axes[k, 1] + R[k, 2, 2] * axes[k, 2]
+                    jac[b, i, 0, v] = ay * dz - az * dy
+                    jac[b, i, 1, v] = az * dx - ax * dz
+                    jac[b, i, 2, v] = ax * dy - ay * dx

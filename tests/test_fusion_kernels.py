@@ -1,0 +1,184 @@
+"""The compiled fuser kernels against the numpy functions they replace, on random inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cometh.fusion.association import association_cost
+from cometh.fusion.config import FusionConfig
+from cometh.fusion.kalman import KalmanState, initial_state, predict, update
+from cometh.fusion.kernels import ca_predict, clean_rows, kalman_correct, kappa2_cost, qp_terms
+from cometh.fusion.merge import merge_detections
+from cometh.fusion.outliers import BoneSet, remove_outliers_batch
+from cometh.fusion.preprocess import preprocess_messages
+from cometh.fusion.qp import build_qp_batch
+from cometh.fusion.swap import correct_swaps, swap_permutations
+from cometh.io import Detection, Device, Message
+from cometh.layouts import get_layout
+from cometh.model import BodyModel
+
+NAMES = get_layout("body12").keypoints
+
+
+def _scene(seed: int, n_bodies: int = 4, n_rows: int = 12) -> tuple[np.ndarray, ...]:
+    """Bodies' predictions (B, K, 3) and noisy, swapped, holed detections of them."""
+    rng = np.random.default_rng(seed)
+    body = BodyModel(1.75)
+    base = body.keypoints(body.neutral(), "body12")
+    pred = base[None] + rng.normal(0, 1.0, (n_bodies, 1, 3)) * [1, 1, 0]
+    owner = rng.integers(0, n_bodies, n_rows)
+    x = pred[owner] + rng.normal(0, 0.03, (n_rows, len(NAMES), 3))
+    perms = swap_permutations(NAMES)
+    for r in range(n_rows):
+        if rng.random() < 0.3:
+            x[r] = x[r, perms[rng.choice(list(perms))]]
+        x[r, rng.random(len(NAMES)) < 0.15] = np.nan
+        if rng.random() < 0.4:  # a flying keypoint
+            x[r, rng.integers(len(NAMES))] += rng.normal(0, 0.5, 3)
+    return pred, owner, x
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_kappa2_cost_matches_association_cost(seed: int) -> None:
+    pred, _, x = _scene(seed)
+    full = swap_permutations(NAMES)["full"]
+    plain = kappa2_cost(x, pred, np.zeros(0, dtype=np.int64))
+    np.testing.assert_allclose(plain, association_cost(x, pred), rtol=0, atol=1e-12)
+    both = kappa2_cost(x, pred, full.astype(np.int64))
+    ref = np.minimum(association_cost(x, pred), association_cost(x[:, full], pred))
+    np.testing.assert_allclose(both, ref, rtol=0, atol=1e-12)
+
+
+def _bones() -> BoneSet:
+    body = BodyModel(1.0)
+    idx = {n: i for i, n in enumerate(NAMES)}
+    return BoneSet.build(
+        [
+            (idx[a], idx[b], bone.proportion)
+            for bone in body.definition.bones
+            for a, b in bone.pairs
+            if a in idx and b in idx
+        ],
+        len(NAMES),
+    )
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_clean_rows_matches_swaps_then_outliers(seed: int) -> None:
+    pred, owner, x = _scene(seed)
+    rng = np.random.default_rng(100 + seed)
+    confirmed = rng.random(pred.shape[0]) < 0.7
+    heights = rng.uniform(1.6, 1.9, pred.shape[0])
+    bones = _bones()
+    cfg = FusionConfig()
+    conf = confirmed[owner]
+    ref = x.copy()
+    if conf.any():
+        ref[conf] = correct_swaps(ref[conf], pred[owner][conf], NAMES, cfg.swap_margin).keypoints_m
+    ref_res = remove_outliers_batch(
+        ref, bones, rel=cfg.bone_tolerance, abs_m=cfg.bone_tolerance_m, predicted_m=pred[owner],
+        gate_m=np.where(conf, cfg.keypoint_gate_m, np.inf), scale=heights[owner],
+    )  # fmt: skip
+    perms = swap_permutations(NAMES)
+    out = x.copy()
+    removed = np.zeros(x.shape[:2], dtype=bool)
+    swapped = np.zeros(len(x), dtype=np.int64)
+    clean_rows(
+        out, np.ascontiguousarray(pred[owner]), conf,
+        np.array([perms[k] for k in perms], dtype=np.int64), cfg.swap_margin,
+        cfg.keypoint_gate_m, bones.a, bones.b, heights[owner, None] * bones.length_m,
+        cfg.bone_tolerance, cfg.bone_tolerance_m, removed, swapped,
+    )  # fmt: skip
+    np.testing.assert_array_equal(out, ref_res.keypoints_m)
+    np.testing.assert_array_equal(removed, ref_res.removed)
+    merged = merge_detections(
+        x, np.ones(x.shape[:2]), owner, pred, confirmed, heights, NAMES, bones, cfg
+    )
+    np.testing.assert_array_equal(merged.cleaned_m, ref_res.keypoints_m)
+    for b in range(pred.shape[0]):  # the weighted mean of what is left
+        rows = ref_res.keypoints_m[owner == b]
+        ok = np.isfinite(rows).all(axis=2)
+        n = ok.sum(axis=0)
+        mean = np.where(ok[:, :, None], rows, 0).sum(axis=0) / np.maximum(n, 1)[:, None]
+        np.testing.assert_allclose(merged.weights[b], n, atol=0)
+        np.testing.assert_allclose(merged.targets_m[b][n > 0], mean[n > 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_qp_terms_match_build_qp_batch(seed: int) -> None:
+    body = BodyModel()
+    lset = body.landmark_set("body12")
+    rng = np.random.default_rng(seed)
+    n_b, n, nv = 3, len(NAMES), body.nv
+    J = rng.normal(size=(n_b, n, 3, nv)) * lset.support[None, :, None, :]
+    r = rng.normal(size=(n_b, n, 3))
+    w = rng.uniform(0, 100, (n_b, n)) * (rng.random((n_b, n)) > 0.2)
+    taken = rng.normal(size=(n_b, nv))
+    lo, hi = -np.ones((n_b, nv)), np.ones((n_b, nv))
+    ref = build_qp_batch(J, r, w, 1.5, lo, hi, 0.3, taken)
+    rows, cols = np.nonzero(lset.support)
+    ptr = np.searchsorted(rows, np.arange(n + 1)).astype(np.int64)
+    H, g = np.empty((n_b, nv, nv)), np.empty((n_b, nv))
+    qp_terms(J, r, w, ptr, cols.astype(np.int64), 1.8, 0.3, taken, H, g)
+    np.testing.assert_allclose(H, ref.H, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(g, ref.g, rtol=1e-12, atol=1e-9)
+
+
+def test_kalman_kernels_match_predict_and_update() -> None:
+    rng = np.random.default_rng(5)
+    n_b, n = 3, 49
+    x = rng.normal(size=(n_b, n, 3))
+    P = np.stack([initial_state(np.zeros(n), v).P for v in (0.5, 1.0, 2.0)])
+    dt = rng.uniform(0.01, 0.1, n_b)
+    noise = rng.uniform(0.5, 3.0, n_b)
+    ref = predict(KalmanState(x, P), dt, noise[:, None])
+    xk, Pk = x.copy(), P.copy()
+    ca_predict(xk, Pk, dt, noise)
+    np.testing.assert_allclose(xk, ref.x, atol=1e-12)
+    np.testing.assert_allclose(Pk, ref.P, atol=1e-12)
+    z, r = rng.normal(size=(n_b, n)), rng.uniform(0.1, 2.0, (n_b, n))
+    ref2 = update(ref, z, r)
+    kalman_correct(xk, Pk, z, r)
+    np.testing.assert_allclose(xk, ref2.x, atol=1e-12)
+    np.testing.assert_allclose(Pk, ref2.P, atol=1e-12)
+
+
+def test_preprocess_filters_and_weights_each_keypoint() -> None:
+    rng = np.random.default_rng(2)
+    cfg = FusionConfig(min_keypoints=4, min_confidence=0.2)
+    dev = Device("cam", np.zeros(3), np.eye(3), rate_hz=30.0, max_range_m=3.0)
+    layouts = ["body12", "coco17"]
+    msgs, devs, maps = [], [], []
+    internal = list(dict.fromkeys(get_layout("body12").keypoints + get_layout("coco17").keypoints))
+    for i in range(4):
+        lay = get_layout(layouts[i % 2])
+        dets = []
+        for _ in range(3):
+            kp = rng.uniform(-3, 3, (len(lay), 3))
+            kp[rng.random(len(lay)) < 0.2] = np.nan
+            dets.append(Detection(kp, rng.uniform(0, 1, len(lay))))
+        msgs.append(Message(device="cam", timestamp=0.0, layout=lay.name, detections=dets))
+        devs.append(dev if i < 3 else None)
+        maps.append(np.array([internal.index(n) for n in lay.keypoints]))
+    obs = preprocess_messages(msgs, devs, cfg, maps, len(internal))
+    row = 0
+    dropped = 0
+    for m, d, li in zip(msgs, devs, maps, strict=True):
+        for det in m.detections:
+            dist = np.linalg.norm(det.keypoints_m, axis=1)
+            conf = np.asarray(det.confidence)
+            ok = np.isfinite(det.keypoints_m).all(axis=1) & (conf >= 0.2)
+            if d is not None:
+                ok &= dist <= 3.0 * cfg.range_scale
+            if ok.sum() < 4:
+                dropped += 1
+                continue
+            sigma = cfg.noise_sigma0_m + cfg.noise_k_per_m * (dist if d is not None else 0) ** 2
+            w = np.zeros(len(internal))
+            w[li[ok]] = (conf / sigma**2)[ok]
+            np.testing.assert_allclose(obs.weights[row], w, rtol=1e-12)
+            assert np.isfinite(obs.keypoints_m[row][li[ok]]).all()
+            assert np.isnan(obs.keypoints_m[row][w == 0]).all()
+            row += 1
+    assert row == len(obs.devices) and obs.dropped == dropped

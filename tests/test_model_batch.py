@@ -1,0 +1,85 @@
+"""The compiled batch kinematics against Pinocchio, and the tree it is built from."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cometh.errors import ModelError
+from cometh.model import BodyModel
+from cometh.model.batch import fk_batch, fk_batch_pinocchio, integrate_batch
+
+
+def _bodies() -> list[BodyModel]:
+    bodies = [BodyModel(1.55 + 0.1 * i) for i in range(4)]
+    bodies[1].set_segment_scales({"femur_l": 1.04, "humerus_r": 0.96, "thorax": 1.02})
+    bodies[3].set_geometry(1.9, {"tibia_r": 0.97, "head": 1.05})
+    return bodies
+
+
+def _configurations(bodies: list[BodyModel], seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    qs = np.stack([b.neutral() for b in bodies])
+    qs[:, :3] += rng.normal(0.0, 2.0, (len(bodies), 3))
+    quat = rng.normal(size=(len(bodies), 4))
+    qs[:, 3:7] = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    qs[:, 7:] += rng.normal(0.0, 0.5, (len(bodies), qs.shape[1] - 7))
+    return qs
+
+
+@pytest.mark.parametrize("layout", ["body12", "coco17", "body25"])
+@pytest.mark.parametrize("seed", range(3))
+def test_kernel_matches_pinocchio(layout: str, seed: int) -> None:
+    bodies = _bodies()
+    lset = bodies[0].landmark_set(layout)
+    qs = _configurations(bodies, seed)
+    fast = fk_batch(bodies, qs, lset, jacobians=True)
+    ref = fk_batch_pinocchio(bodies, qs, lset, jacobians=True)
+    assert fast.jacobians is not None and ref.jacobians is not None
+    np.testing.assert_allclose(fast.positions_m, ref.positions_m, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.jacobians, ref.jacobians, rtol=0, atol=1e-12)
+    no_jac = fk_batch(bodies, qs, lset)
+    assert no_jac.jacobians is None
+    np.testing.assert_array_equal(no_jac.positions_m, fast.positions_m)
+    for b, body in enumerate(bodies):  # and the one-body Pinocchio path
+        one = body.fk(qs[b], lset, jacobians=True)
+        np.testing.assert_allclose(fast.positions_m[b], one.positions_m, atol=1e-12)
+
+
+def test_jacobian_against_finite_differences() -> None:
+    bodies = _bodies()[:2]
+    lset = bodies[0].landmark_set("body12")
+    qs = _configurations(bodies, 7)
+    J = fk_batch(bodies, qs, lset, jacobians=True).jacobians
+    assert J is not None
+    eps = 1e-6
+    for i in range(bodies[0].nv):
+        dq = np.zeros((len(bodies), bodies[0].nv))
+        dq[:, i] = eps
+        plus = fk_batch(bodies, integrate_batch(bodies, qs, dq), lset).positions_m
+        minus = fk_batch(bodies, integrate_batch(bodies, qs, -dq), lset).positions_m
+        np.testing.assert_allclose((plus - minus) / (2 * eps), J[..., i], atol=1e-7)
+
+
+def test_rescaling_reaches_the_kernel() -> None:
+    body = BodyModel(1.7)
+    lset = body.landmark_set("body12")
+    q = body.neutral()[None]
+    before = fk_batch([body], q, lset).positions_m
+    body.set_height(1.9)
+    after = fk_batch([body], q, lset).positions_m
+    np.testing.assert_allclose(after, fk_batch_pinocchio([body], q, lset).positions_m, atol=1e-12)
+    assert not np.allclose(before, after)
+
+
+def test_shapes_are_checked_and_empty_batches_work() -> None:
+    body = BodyModel()
+    lset = body.landmark_set("body12")
+    with pytest.raises(ModelError, match="shape"):
+        fk_batch([body], np.zeros((1, 3)), lset)
+    bad = body.neutral()[None].copy()
+    bad[0, 9] = np.nan
+    with pytest.raises(ModelError, match="finite"):
+        fk_batch([body], bad, lset)
+    empty = fk_batch([], np.zeros((0, body.nq)), lset, jacobians=True)
+    assert empty.positions_m.shape == (0, 12, 3)

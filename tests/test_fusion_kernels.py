@@ -8,11 +8,18 @@ import pytest
 from cometh.fusion.association import association_cost
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.kalman import KalmanState, initial_state, predict, update
-from cometh.fusion.kernels import ca_predict, clean_rows, kalman_correct, kappa2_cost, qp_terms
+from cometh.fusion.kernels import (
+    ca_predict,
+    clean_rows,
+    kalman_correct,
+    kappa2_cost,
+    qp_terms,
+    step_box,
+)
 from cometh.fusion.merge import merge_detections
 from cometh.fusion.outliers import BoneSet, remove_outliers_batch
 from cometh.fusion.preprocess import preprocess_messages
-from cometh.fusion.qp import build_qp_batch
+from cometh.fusion.qp import build_qp_batch, step_bounds_batch
 from cometh.fusion.swap import correct_swaps, swap_permutations
 from cometh.io import Detection, Device, Message
 from cometh.layouts import get_layout
@@ -182,3 +189,35 @@ def test_preprocess_filters_and_weights_each_keypoint() -> None:
             assert np.isnan(obs.keypoints_m[row][w == 0]).all()
             row += 1
     assert row == len(obs.devices) and obs.dropped == dropped
+
+
+@pytest.mark.parametrize("with_dt", [True, False])
+def test_step_box_matches_step_bounds_and_pins_unobserved_dofs(with_dt: bool) -> None:
+    body = BodyModel()
+    lset = body.landmark_set("body12")
+    rng = np.random.default_rng(8)
+    n_b = 3
+    q = np.stack([body.neutral() for _ in range(n_b)])
+    q[:, 7:] += rng.normal(0, 0.6, (n_b, body.nq - 7))  # some joints beyond their limits
+    taken = rng.normal(0, 0.05, (n_b, body.nv))
+    dt = rng.uniform(0.02, 0.1, n_b)
+    ref = step_bounds_batch(body, q, taken, dt if with_dt else None, 0.8, 2.0)
+    w = rng.uniform(1, 10, (n_b, len(NAMES)))
+    w[0, :] = 0.0
+    w[0, NAMES.index("left_wrist")] = 5.0  # body 0 sees one wrist only
+    rows, cols = np.nonzero(lset.support)
+    ptr = np.searchsorted(rows, np.arange(len(NAMES) + 1)).astype(np.int64)
+    for pin_still in (False, True):
+        lo, hi = np.empty((n_b, body.nv)), np.empty((n_b, body.nv))
+        step_box(
+            q, taken, dt if with_dt else np.zeros(0), body.lower_rad, body.upper_rad,
+            body.velocity_lower, body.velocity_upper, 0.8, 2.0, w, ptr, cols.astype(np.int64),
+            pin_still, lo, hi,
+        )  # fmt: skip
+        moving = (w > 0).astype(float) @ lset.support.astype(float) > 0
+        keep = moving | (not pin_still)
+        np.testing.assert_array_equal(lo[keep], ref.lower[keep])
+        np.testing.assert_array_equal(hi[keep], ref.upper[keep])
+        assert np.all(lo[~keep] == 0) and np.all(hi[~keep] == 0)
+    assert not moving[0, body.dof_index("knee_flexion_r")]
+    assert moving[0, body.dof_index("elbow_flexion_l")]

@@ -324,8 +324,7 @@ class Aggregator:
         self.stats.detections_used += len(rows)
         for i, tr in enumerate(tracks):
             if tr.hits < 60 or tr.hits % 5 == 0:  # the window fills fast, then refreshes slowly
-                for x in merged.cleaned_m[owner == i]:  # TODO add_many
-                    tr.heights.add(x)
+                tr.heights.add_many(merged.cleaned_m[owner == i])
         seen = merged.weights > 0
         fit = np.flatnonzero(seen.any(axis=1))
         if fit.size == 0:
@@ -374,8 +373,7 @@ class Aggregator:
         tr.scale_version = key
         scales = {s: 1.0 for s in tr.body.segment_scales}
         scales.update(est.segment_scales)
-        tr.body.set_height(est.height_m)
-        tr.body.set_segment_scales(scales)
+        tr.body.set_geometry(est.height_m, scales)
 
     # ------------------------------------------------------------ births, deaths
     def _create_tracks(self, obs: Observations, leftovers: list[int], t: float) -> None:
@@ -398,7 +396,8 @@ class Aggregator:
             mean = np.full((len(self._names), 3), np.nan)
             mean[seen] = (x * w[:, :, None]).sum(axis=0)[seen] / wsum[seen, None]
             est = estimate_height(mean, self._layout_int, clip=cfg.scale_clip)
-            body = BodyModel(est.height_m if est.valid else cfg.default_height_m)
+            body = self._template.copy()  # far cheaper than building a model
+            body.set_height(est.height_m if est.valid else cfg.default_height_m)
             q0 = initial_configuration(body, mean, self._names)
             ik = solve_ik(
                 body, q0, self._lset, np.where(seen[:, None], mean, 0.0), wsum, dt_s=None,

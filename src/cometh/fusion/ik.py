@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from cometh.errors import ConfigError
 from cometh.fusion.boxqp import solve_box_qp_batch
-from cometh.fusion.kernels import qp_terms
+from cometh.fusion.kernels import qp_terms, step_box, step_fit
 from cometh.fusion.qp import (
     QPBatch,
     QPProblem,
@@ -28,7 +28,6 @@ from cometh.fusion.qp import (
     build_qp,
     solve_box_qp,
     step_bounds,
-    step_bounds_batch,
 )
 from cometh.model import BodyModel, Kinematics, LandmarkSet
 from cometh.model.batch import KinematicsBatch, fk_batch, integrate_batch
@@ -186,37 +185,35 @@ def solve_ik_batch(
     cols_ptr = np.searchsorted(rows, np.arange(len(landmarks.frames) + 1)).astype(np.int64)
     cols = cols.astype(np.int64)
     limits = models[0] if n_b else None
+    no_dt = np.zeros(0)
+    placed = np.stack([m.placements_m for m in models]) if n_b else None
     while live.size and limits is not None and iters[live[0]] < max_iterations:
-        box = step_bounds_batch(
-            limits, q[live], dq_taken[live], None if dt is None else dt[live],
-            gamma, velocity_scale,
-        )  # fmt: skip
-        # build_qp_batch, compiled and visiting only the columns that move each landmark
-        H = np.empty((live.size, nv, nv))
-        g = np.empty((live.size, nv))
-        qp_terms(
-            J[live], r[live], w[live], cols_ptr, cols, damping + prior, prior, dq_taken[live], H, g
-        )
-        lo, hi = box.lower, box.upper
-        if prior == 0.0:  # a DOF that moves no observed keypoint stays put: pin it at 0
-            still = ((w[live] > 0).astype(float) @ landmarks.support.astype(float)) == 0
-            lo[still] = 0.0
-            hi[still] = 0.0
-        qp = QPBatch(H, g, lo, hi)
-        dq, act = solve_qp_batch(qp, active[live], solver)
-        active[live] = act
-        sub = [models[i] for i in live.tolist()]
-        q_new = integrate_batch(sub, q[live], dq)
-        kin_new = fk_batch(sub, q_new, landmarks, jacobians=True)
+        every = live.size == n_b  # views, not copies, while no body has stopped
+        sel: slice | NDArray[np.intp] = slice(None) if every else live
+        q_l, taken_l, w_l, J_l, r_l = q[sel], dq_taken[sel], w[sel], J[sel], r[sel]
+        m = live.size
+        lo, hi = np.empty((m, nv)), np.empty((m, nv))
+        step_box(
+            q_l, taken_l, no_dt if dt is None else dt[sel], limits.lower_rad, limits.upper_rad,
+            limits.velocity_lower, limits.velocity_upper, gamma, velocity_scale, w_l,
+            cols_ptr, cols, prior == 0.0, lo, hi,
+        )  # fmt: skip  # step_bounds_batch, and DOFs that move no keypoint pinned at 0
+        H, g = np.empty((m, nv, nv)), np.empty((m, nv))
+        qp_terms(J_l, r_l, w_l, cols_ptr, cols, damping + prior, prior, taken_l, H, g)
+        dq, act = solve_qp_batch(QPBatch(H, g, lo, hi), active[sel], solver)
+        active[sel] = act
+        sub = models if every else [models[i] for i in live.tolist()]
+        q_new = integrate_batch(sub, q_l, dq)
+        assert placed is not None
+        kin_new = fk_batch(sub, q_new, landmarks, jacobians=True, placements_m=placed[sel])
         assert kin_new.jacobians is not None
-        wl = w[live]
-        r_new = T[live] - kin_new.positions_m
-        fit_new = _weighted(wl, r_new)
-        fit_model = _weighted(wl, r[live] - np.einsum("bnci,bi->bnc", J[live], dq))
-        taken = dq_taken[live] + dq
-        cost_new = fit_new + prior * np.einsum("bi,bi->b", taken, taken)
-        iters[live] += 1
-        better = cost_new <= cost[live]  # else a linearisation overshoot: keep the iterate
+        r_new, fit_new, fit_model = np.empty((m, *r.shape[1:])), np.empty(m), np.empty(m)
+        step_fit(T[sel], kin_new.positions_m, w_l, r_l, J_l, dq, cols_ptr, cols, r_new,
+                 fit_new, fit_model)  # fmt: skip
+        taken = taken_l + dq
+        cost_new = fit_new + prior * np.einsum("bi,bi->b", taken, taken) if prior else fit_new
+        iters[sel] += 1
+        better = cost_new <= cost[sel]  # else a linearisation overshoot: keep the iterate
         converged[live[~better]] = True
         idx = live[better]
         gain = cost[idx] - cost_new[better]

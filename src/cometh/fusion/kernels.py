@@ -8,7 +8,10 @@ fuser's small arrays (12 keypoints × 3 coordinates, a few dozen detections per 
   the minimum over a whole-skeleton left/right swap;
 - :func:`clean_rows` — :func:`cometh.fusion.swap.correct_swaps` (for the rows of
   confirmed bodies) followed by :func:`cometh.fusion.outliers.remove_outliers_batch`;
-- :func:`qp_terms` — :func:`cometh.fusion.qp.build_qp_batch`'s H and g;
+- :func:`qp_terms`, :func:`step_box` — :func:`cometh.fusion.qp.build_qp_batch`'s H and
+  g, and :func:`cometh.fusion.qp.step_bounds_batch`; :func:`step_fit` — the residuals
+  of an IK step;
+- :func:`filter_detections` — the filters and weights of pre-processing;
 - :func:`ca_predict`, :func:`kalman_correct` — :func:`cometh.fusion.kalman.predict` and
   :func:`cometh.fusion.kalman.update`, in place.
 """
@@ -19,10 +22,19 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ca_predict", "clean_rows", "kalman_correct", "kappa2_cost", "qp_terms"]
+__all__ = [
+    "ca_predict",
+    "clean_rows",
+    "filter_detections",
+    "kalman_correct",
+    "kappa2_cost",
+    "qp_terms",
+    "step_box",
+    "step_fit",
+]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _kappa2(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: int,
             perm: NDArray[np.int64]) -> float:  # fmt: skip  # pragma: no cover - compiled
     first = np.inf
@@ -287,3 +299,82 @@ def filter_detections(
                 w[d, j] = c / (sigma * sigma)
             count += 1
         enough[d] = count >= max(min_keypoints, 1)
+
+
+@numba.njit(cache=True)
+def step_box(
+    q: NDArray[np.float64],  # (B, nq)
+    dq_taken: NDArray[np.float64],  # (B, nv)
+    dt_s: NDArray[np.float64],  # (B,), or empty for no velocity limits
+    lower_rad: NDArray[np.float64],  # (nv,) position limits (root entries unused)
+    upper_rad: NDArray[np.float64],
+    velocity_lower: NDArray[np.float64],  # (nv,)
+    velocity_upper: NDArray[np.float64],
+    gamma: float,
+    velocity_scale: float,
+    w: NDArray[np.float64],  # (B, n) keypoint weights
+    cols_ptr: NDArray[np.int64],  # (n + 1,) columns moving each landmark (CSR)
+    cols: NDArray[np.int64],
+    pin_still: bool,
+    lo: NDArray[np.float64],  # out (B, nv)
+    hi: NDArray[np.float64],  # out (B, nv)
+) -> None:  # pragma: no cover - compiled
+    """:func:`cometh.fusion.qp.step_bounds_batch`; with ``pin_still`` the DOFs that move no
+    keypoint of positive weight get the box [0, 0] (their QP solution is 0 anyway)."""
+    n_b, nv = dq_taken.shape
+    moving = np.zeros(nv, dtype=np.bool_)
+    for b in range(n_b):
+        for i in range(nv):
+            if i < 6:
+                lo[b, i], hi[b, i] = -np.inf, np.inf
+            else:
+                lo[b, i] = gamma * (lower_rad[i] - q[b, i + 1])
+                hi[b, i] = gamma * (upper_rad[i] - q[b, i + 1])
+            if dt_s.shape[0] > 0:
+                s = velocity_scale * dt_s[b]
+                lo[b, i] = max(lo[b, i], velocity_lower[i] * s - dq_taken[b, i])
+                hi[b, i] = min(hi[b, i], velocity_upper[i] * s - dq_taken[b, i])
+            lo[b, i] = min(lo[b, i], 0.0)  # a joint outside its range may move back or stay
+            hi[b, i] = max(hi[b, i], 0.0)
+        if pin_still:
+            moving[:] = False
+            for k in range(w.shape[1]):
+                if w[b, k] > 0.0:
+                    for c in range(cols_ptr[k], cols_ptr[k + 1]):
+                        moving[cols[c]] = True
+            for i in range(nv):
+                if not moving[i]:
+                    lo[b, i] = 0.0
+                    hi[b, i] = 0.0
+
+
+@numba.njit(cache=True)
+def step_fit(
+    T: NDArray[np.float64],  # (B, n, 3) targets
+    pos_new: NDArray[np.float64],  # (B, n, 3) landmarks after the step
+    w: NDArray[np.float64],  # (B, n)
+    r: NDArray[np.float64],  # (B, n, 3) residuals before the step
+    J: NDArray[np.float64],  # (B, n, 3, nv) Jacobians before the step
+    dq: NDArray[np.float64],  # (B, nv) the step
+    cols_ptr: NDArray[np.int64],
+    cols: NDArray[np.int64],
+    r_new: NDArray[np.float64],  # out (B, n, 3) residuals after the step
+    fit_new: NDArray[np.float64],  # out (B,) Σ w ‖r_new‖²
+    fit_model: NDArray[np.float64],  # out (B,) Σ w ‖r − J dq‖², the linearised prediction
+) -> None:  # pragma: no cover - compiled
+    """The true and the linearised weighted squared residual after an IK step."""
+    for b in range(T.shape[0]):
+        f_new, f_mod = 0.0, 0.0
+        for k in range(T.shape[1]):
+            for c in range(3):
+                r_new[b, k, c] = T[b, k, c] - pos_new[b, k, c]
+            if w[b, k] <= 0.0:
+                continue
+            for c in range(3):
+                lin = r[b, k, c]
+                for ii in range(cols_ptr[k], cols_ptr[k + 1]):
+                    lin -= J[b, k, c, cols[ii]] * dq[b, cols[ii]]
+                f_new += w[b, k] * r_new[b, k, c] * r_new[b, k, c]
+                f_mod += w[b, k] * lin * lin
+        fit_new[b] = f_new
+        fit_model[b] = f_mod

@@ -47,6 +47,7 @@ def fk_batch(
     landmarks: LandmarkSet,
     *,
     jacobians: bool = False,
+    placements_m: NDArray[np.float64] | None = None,
 ) -> KinematicsBatch:
     """Landmark positions (and point Jacobians) of B bodies, by the compiled kernel
     (:func:`cometh.model.kernels.fk_kernel`; equal to :func:`fk_batch_pinocchio`).
@@ -55,6 +56,8 @@ def fk_batch(
         models: B body models sharing one definition (``landmarks`` from any of them).
         qs: (B, nq) configurations.
         landmarks: the n landmarks to evaluate.
+        placements_m: the models' :attr:`BodyModel.placements_m` stacked (B, ., 3), when
+            the caller has them (saves gathering them again).
     """
     q = np.ascontiguousarray(qs, dtype=float)
     n_b = len(models)
@@ -65,13 +68,13 @@ def fk_batch(
     if q.shape != (n_b, body.nq) or not np.isfinite(q).all():
         raise ModelError(f"qs must be finite of shape ({n_b}, {body.nq}), got {q.shape}")
     tree = body.tree
-    trans = np.stack([m.joint_translations_m for m in models])
-    offsets = np.stack([m.landmark_offsets_m(landmarks) for m in models])
+    placed = np.stack([m.placements_m for m in models]) if placements_m is None else placements_m
     pos = np.empty((n_b, n, 3))
     jac = np.empty((n_b, n, 3, body.nv)) if jacobians else np.empty((0, 0, 0, 0))
     fk_kernel(
-        q, tree.parents, tree.free, tree.axes, tree.rot0, trans, tree.idx_q, tree.idx_v,
-        np.asarray(landmarks.parent_joints, dtype=np.int64), offsets, landmarks.chain_ptr,
+        q, tree.parents, tree.free, tree.axes, tree.rot0, placed, tree.idx_q, tree.idx_v,
+        np.asarray(landmarks.parent_joints, dtype=np.int64),
+        (body.model.njoints + landmarks.index).astype(np.int64), landmarks.chain_ptr,
         landmarks.chain, pos, jac,
     )  # fmt: skip
     return KinematicsBatch(pos, jac if jacobians else None)

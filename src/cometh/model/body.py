@@ -130,7 +130,7 @@ class BodyModel:
         if not np.isfinite(height_m) or height_m <= 0:
             raise ModelError(f"height must be a positive number of metres, got {height_m}")
         self.model = pin.buildModelFromXML(to_urdf(d, 1.0), pin.JointModelFreeFlyer())
-        self.data = self.model.createData()
+        self._data: pin.Data | None = None
         m = self.model
         self.nq, self.nv = int(m.nq), int(m.nv)
         # Tangent-order DOF names and limits.
@@ -167,8 +167,9 @@ class BodyModel:
         self._written = np.full(len(self._geometry.scale_of), np.nan)
         self._refs: tuple[pin.Model, tuple[int, int], list[pin.SE3]] | None = None
         # The placements as arrays, kept equal to the model's (for the compiled kinematics).
-        self._joint_t = np.array([m.jointPlacements[j].translation for j in range(m.njoints)])
-        self._lm_off = np.zeros((len(d.landmarks), 3))
+        # Rows: every joint placement's translation, then every landmark's offset.
+        self._placed = np.zeros((m.njoints + len(d.landmarks), 3))
+        self._placed[: m.njoints] = [m.jointPlacements[j].translation for j in range(m.njoints)]
         self.tree = KinematicTree.of(m)
         self._support = np.zeros((m.njoints, self.nv), dtype=bool)
         for j in range(1, m.njoints):
@@ -178,6 +179,17 @@ class BodyModel:
         self._scales = {s.name: 1.0 for s in d.segments}
         self._height = float(height_m)
         self._apply_geometry()
+
+    @property
+    def data(self) -> pin.Data:
+        """Pinocchio's work data for this model, created on first use (a few ms)."""
+        if self._data is None:
+            self._data = self.model.createData()
+        return self._data
+
+    @data.setter
+    def data(self, data: pin.Data) -> None:
+        self._data = data
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -244,18 +256,24 @@ class BodyModel:
         self._written = factor
         n_j = len(g.joints)
         placed = factor[:, None] * g.unit
-        self._joint_t[list(g.joints)] = placed[:n_j]
-        self._lm_off = placed[n_j::2].copy()  # each landmark's two frames share the offset
+        self._placed[list(g.joints)] = placed[:n_j]
+        self._placed[self.model.njoints :] = placed[n_j::2]  # a landmark's two frames agree
 
     @property
     def joint_translations_m(self) -> NDArray[np.float64]:
         """(njoints, 3) translation of every joint placement, as in the Pinocchio model
         (read-only use)."""
-        return self._joint_t
+        return self._placed[: self.model.njoints]
 
     def landmark_offsets_m(self, landmarks: LandmarkSet) -> NDArray[np.float64]:
         """(n, 3) offset of each landmark in its parent joint's frame (m)."""
-        return self._lm_off[landmarks.index]
+        return self._placed[self.model.njoints + landmarks.index]
+
+    @property
+    def placements_m(self) -> NDArray[np.float64]:
+        """(njoints + n_landmarks, 3): :attr:`joint_translations_m`, then the offset of
+        every landmark of the definition in its parent joint's frame (read-only use)."""
+        return self._placed
 
     def _placement_refs(self) -> list[pin.SE3]:
         """References to the model's placements, in ``_Geometry`` order.
@@ -277,6 +295,7 @@ class BodyModel:
         """State for pickle and deepcopy: all but the references into the model."""
         state = self.__dict__.copy()
         state["_refs"] = None
+        state["_data"] = None  # work memory, made again on use
         return state
 
     # ------------------------------------------------------------- configurations
@@ -394,9 +413,19 @@ class BodyModel:
         return self.fk(q, get_layout(layout).keypoints).positions_m
 
     def copy(self) -> BodyModel:
-        """An independent model with the same stature and segment scales."""
-        other = BodyModel(self._height, self.definition)
-        other.set_geometry(self._height, self._scales)
+        """An independent model with the same stature and segment scales.
+
+        Copies the Pinocchio model instead of building it again from the model file
+        (about 100 times faster); the read-only tables are shared.
+        """
+        other = object.__new__(BodyModel)
+        other.__dict__.update(self.__dict__)
+        other.model = pin.Model(self.model)
+        other._data = None
+        other._refs = None  # references into the copy are fetched on the next write
+        other._written = self._written.copy()
+        other._placed = self._placed.copy()
+        other._scales = dict(self._scales)
         return other
 
 

@@ -34,11 +34,11 @@ def fk_kernel(
     free: NDArray[np.bool_],  # (nj,) free-flyer joints
     axes: NDArray[np.float64],  # (nj, 3) revolute axes, local
     rot0: NDArray[np.float64],  # (nj, 3, 3) placement rotations
-    trans: NDArray[np.float64],  # (B, nj, 3) placement translations, per body
+    placed: NDArray[np.float64],  # (B, nj + L, 3) joint translations, landmark offsets
     idx_q: NDArray[np.int64],  # (nj,)
     idx_v: NDArray[np.int64],  # (nj,)
     lm_joint: NDArray[np.int64],  # (n,) parent joint of each landmark
-    lm_off: NDArray[np.float64],  # (B, n, 3) offsets in the parent joint frame
+    lm_row: NDArray[np.int64],  # (n,) row of each landmark's offset in ``placed``
     chain_ptr: NDArray[np.int64],  # (n + 1,) CSR pointers into chain
     chain: NDArray[np.int64],  # supporting joints of each landmark
     pos: NDArray[np.float64],  # out (B, n, 3)
@@ -72,7 +72,7 @@ def fk_kernel(
                 Rm[2, 1] = 2.0 * (y * z + x * w)
                 Rm[2, 2] = 1.0 - 2.0 * (x * x + y * y)
                 for r in range(3):
-                    t[r] = trans[b, j, r]
+                    t[r] = placed[b, j, r]
                     for cc in range(3):
                         t[r] += rot0[j, r, cc] * q[b, qi + cc]
             else:
@@ -89,7 +89,7 @@ def fk_kernel(
                 Rm[2, 0] = k * ux * uz - s * uy
                 Rm[2, 1] = k * uy * uz + s * ux
                 Rm[2, 2] = c + k * uz * uz
-                t[0], t[1], t[2] = trans[b, j, 0], trans[b, j, 1], trans[b, j, 2]
+                t[0], t[1], t[2] = placed[b, j, 0], placed[b, j, 1], placed[b, j, 2]
             for r in range(3):
                 for cc in range(3):
                     A[r, cc] = R[p, r, 0] * rot0[j, 0, cc] + R[p, r, 1] * rot0[j, 1, cc]
@@ -100,13 +100,9 @@ def fk_kernel(
                     R[j, r, cc] = A[r, 0] * Rm[0, cc] + A[r, 1] * Rm[1, cc] + A[r, 2] * Rm[2, cc]
         for i in range(n):
             j = lm_joint[i]
+            c0, c1, c2 = placed[b, lm_row[i], 0], placed[b, lm_row[i], 1], placed[b, lm_row[i], 2]
             for r in range(3):
-                pos[b, i, r] = (
-                    o[j, r]
-                    + R[j, r, 0] * lm_off[b, i, 0]
-                    + R[j, r, 1] * lm_off[b, i, 1]
-                    + R[j, r, 2] * lm_off[b, i, 2]
-                )
+                pos[b, i, r] = o[j, r] + R[j, r, 0] * c0 + R[j, r, 1] * c1 + R[j, r, 2] * c2
             if not want_jac:
                 continue
             jac[b, i, :, :] = 0.0

@@ -29,18 +29,18 @@ from cometh.fusion.association import assign, group_detections
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.geometry import in_view, initial_configuration
 from cometh.fusion.ik import solve_ik, solve_ik_batch
-from cometh.fusion.kalman import KalmanState, initial_state
+from cometh.fusion.kalman import initial_state
 from cometh.fusion.kernels import ca_predict, kalman_correct, kappa2_cost
 from cometh.fusion.merge import merge_detections
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.preprocess import Observations, message_problem, preprocess_messages
 from cometh.fusion.swap import swap_permutations
 from cometh.fusion.sync import MeasurementQueue, SyncStats
-from cometh.fusion.track import Track, TrackStatus
+from cometh.fusion.track import BodyStates, Track, TrackStatus
 from cometh.io import Body, Frame, Message, Rig, coerce_rig, parse_message
 from cometh.layouts import Layout, get_layout
 from cometh.model import BodyModel, HeightEstimator, LandmarkSet, estimate_height
-from cometh.model.batch import KinematicsBatch, fk_batch, integrate_batch
+from cometh.model.batch import KinematicsBatch, difference_batch, fk_batch, integrate_batch
 
 __all__ = ["Aggregator", "AggregatorStats"]
 
@@ -62,11 +62,6 @@ class AggregatorStats:
     bodies_deleted: int = 0
     ticks: int = 0
     sync: SyncStats = field(default_factory=SyncStats)
-
-
-def _stacked_state(tracks: list[Track]) -> KalmanState:
-    """The Kalman states of several tracks as one batch (B, nv, 3), (B, nv, 3, 3)."""
-    return KalmanState(np.stack([tr.kf.x for tr in tracks]), np.stack([tr.kf.P for tr in tracks]))
 
 
 class Aggregator:
@@ -107,6 +102,8 @@ class Aggregator:
         self._maps: dict[str, NDArray[np.intp]] = {}
         self._unknown_devices: set[str] = set()
         self._extend_names(self.out_layout)
+        self._states = BodyStates.empty(self._template, len(self._names))
+        self._poses = np.zeros((0, len(self._names), 3))  # landmarks of each track's row
 
     # ------------------------------------------------------------------ internals
     def _extend_names(self, layout: Layout) -> None:
@@ -130,8 +127,8 @@ class Aggregator:
                 ],
                 len(self._names),
             )
-            for tr in self._tracks:  # observation times follow the new index space
-                tr.observed_s = np.concatenate([tr.observed_s, np.full(len(new), -np.inf)])
+            if hasattr(self, "_states"):  # observation times follow the new index space
+                self._states.add_keypoints(len(new))
 
     @property
     def tracks(self) -> list[Track]:
@@ -247,15 +244,15 @@ class Aggregator:
         tracks = self._tracks
         models = [tr.body for tr in tracks]
         if not tracks:
-            return fk_batch(models, np.zeros((0, 0)), self._lset, jacobians=True)
+            return fk_batch(models, self._states.q, self._lset, jacobians=True)
+        st = self._states
         dt = np.array([max(t - tr.t_s, 1e-6) for tr in tracks])
-        kf = _stacked_state(tracks)
-        ca_predict(kf.x, kf.P, dt, cfg.kf_process_noise / _REF_DT * dt)  # kalman.predict
-        q = integrate_batch(models, np.stack([tr.q for tr in tracks]), kf.x[:, :, 0])
-        kf.x[:, :, 0] = 0.0
-        for b, tr in enumerate(tracks):
-            tr.kf, tr.q, tr.t_s = KalmanState(kf.x[b], kf.P[b]), q[b], t
-        return fk_batch(models, q, self._lset, jacobians=True)
+        ca_predict(st.kf_x, st.kf_P, dt, cfg.kf_process_noise / _REF_DT * dt)  # kalman.predict
+        st.q = integrate_batch(models, st.q, st.kf_x[:, :, 0])
+        st.kf_x[:, :, 0] = 0.0
+        for tr in tracks:
+            tr.t_s = t
+        return fk_batch(models, st.q, self._lset, jacobians=True, placements_m=st.placed_m)
 
     def _corroborate(
         self,
@@ -332,16 +329,15 @@ class Aggregator:
         tracks = [tracks[i] for i in fit.tolist()]
         models = [tr.body for tr in tracks]
         dt = np.array([max(t - tr.last_seen_s, 1e-3) for tr in tracks])  # since the last fit
-        for i, tr in zip(fit.tolist(), tracks, strict=True):
+        for tr in tracks:
             tr.hits += 1
             tr.last_seen_s = t
-            tr.observed_s[seen[i]] = t
         sel = [order[i] for i in fit.tolist()]
+        st = self._states
+        st.observed_s[sel] = np.where(seen[fit], t, st.observed_s[sel])
         assert kin.jacobians is not None
-        nv = models[0].nv
-        warm = np.stack([tr.active if tr.active is not None else np.zeros(nv, np.int8)
-                         for tr in tracks])  # fmt: skip
-        q0 = np.stack([tr.q for tr in tracks])
+        warm = st.active[sel]
+        q0 = st.q[sel]
         ik = solve_ik_batch(
             models, q0, self._lset, merged.targets_m[fit], merged.weights[fit], dt_s=dt,
             damping=cfg.damping, prior=cfg.ik_prior, gamma=cfg.gamma,
@@ -350,18 +346,17 @@ class Aggregator:
             start=KinematicsBatch(kin.positions_m[sel], kin.jacobians[sel]),
             model_stop=cfg.ik_model_stop, solver=cfg.qp_solver,
         )  # fmt: skip
-        z = np.stack([tr.body.difference(a, b) for tr, a, b in zip(tracks, q0, ik.q, strict=True)])
+        z = difference_batch(models, q0, ik.q)
         r = np.full(z.shape, cfg.kf_measurement_noise)
         if cfg.kf_adaptive:
             r = cfg.kf_measurement_noise / np.maximum(ik.information, 1e-6)
-        kf = _stacked_state(tracks)
-        kalman_correct(kf.x, kf.P, z, r)  # kalman.update
-        q = integrate_batch(models, q0, kf.x[:, :, 0])
+        kx, kP = st.kf_x[sel], st.kf_P[sel]
+        kalman_correct(kx, kP, z, r)  # kalman.update
+        q = integrate_batch(models, q0, kx[:, :, 0])
         lim = models[0]
         q[:, 7:] = np.clip(q[:, 7:], lim.lower_rad[6:], lim.upper_rad[6:])
-        kf.x[:, :, 0] = 0.0
-        for i, tr in enumerate(tracks):
-            tr.q, tr.kf, tr.active = q[i], KalmanState(kf.x[i], kf.P[i]), ik.active[i]
+        kx[:, :, 0] = 0.0
+        st.q[sel], st.kf_x[sel], st.kf_P[sel], st.active[sel] = q, kx, kP, ik.active
 
     def _rescale(self, tr: Track) -> None:
         est = tr.heights.estimate()
@@ -374,6 +369,7 @@ class Aggregator:
         scales = {s: 1.0 for s in tr.body.segment_scales}
         scales.update(est.segment_scales)
         tr.body.set_geometry(est.height_m, scales)
+        self._states.placed_m[self._tracks.index(tr)] = tr.body.placements_m
 
     # ------------------------------------------------------------ births, deaths
     def _create_tracks(self, obs: Observations, leftovers: list[int], t: float) -> None:
@@ -409,11 +405,9 @@ class Aggregator:
                 self._layout_int, window=cfg.height_window, clip=cfg.scale_clip
             )
             heights.add(mean)
-            observed = np.where(seen, t, -np.inf)
-            tr = Track(
-                id=self._next_id, body=body, q=ik.q, kf=initial_state(np.zeros(body.nv)),
-                heights=heights, t_s=t, born_s=t, last_seen_s=t, observed_s=observed,
-            )  # fmt: skip
+            kf = initial_state(np.zeros(body.nv))
+            self._states.append(ik.q, kf.x, kf.P, np.where(seen, t, -np.inf), body.placements_m)
+            tr = Track(id=self._next_id, body=body, heights=heights, t_s=t, born_s=t, last_seen_s=t)
             if cfg.confirm_hits <= 1:
                 tr.status = TrackStatus.CONFIRMED
             self._next_id += 1
@@ -423,8 +417,9 @@ class Aggregator:
 
     def _life_cycle(self, t: float) -> None:
         cfg = self.config
+        tracks = self._tracks
         keep = []
-        for tr in self._tracks:
+        for i, tr in enumerate(tracks):
             if (
                 tr.status is TrackStatus.TENTATIVE
                 and tr.hits >= cfg.confirm_hits
@@ -440,50 +435,56 @@ class Aggregator:
                 self.stats.bodies_deleted += 1
                 log.debug("body %d deleted at %.3f (unseen %.2f s)", tr.id, t, tr.unseen_for(t))
                 continue
-            keep.append(tr)
+            keep.append(i)
         # Two bodies on one person: keep the elder (confirmed first, then older).
-        keep.sort(key=lambda tr: (tr.status is not TrackStatus.CONFIRMED, tr.born_s, tr.id))
-        stack = fk_batch(
-            [tr.body for tr in keep],
-            np.stack([tr.q for tr in keep]) if keep else np.zeros((0, 0)),
-            self._lset,
+        keep.sort(key=lambda i: (tracks[i].status is not TrackStatus.CONFIRMED,
+                                 tracks[i].born_s, tracks[i].id))  # fmt: skip
+        st = self._states
+        poses = fk_batch(
+            [tracks[i].body for i in keep], st.q[keep], self._lset, placements_m=st.placed_m[keep]
         ).positions_m
         # Mean keypoint distance between every two bodies, then the elder-first sweep.
-        diff = stack[:, None] - stack[None, :]
+        diff = poses[:, None] - poses[None, :]
         close = (
             np.sqrt(np.einsum("abkc,abkc->abk", diff, diff)).mean(axis=2) < cfg.duplicate_merge_m
         ).tolist()
         alive: list[int] = []
-        for i in range(len(keep)):
-            if any(close[a][i] for a in alive):
+        for a in range(len(keep)):
+            if any(close[b][a] for b in alive):
                 self.stats.bodies_deleted += 1
-                log.debug("body %d merged into an elder duplicate", keep[i].id)
+                log.debug("body %d merged into an elder duplicate", tracks[keep[a]].id)
             else:
-                alive.append(i)
-        self._tracks = sorted((keep[i] for i in alive), key=lambda tr: tr.id)
-        self._poses = {keep[i].id: stack[i] for i in alive}
+                alive.append(a)
+        alive.sort(key=lambda a: tracks[keep[a]].id)
+        rows = [keep[a] for a in alive]
+        self._tracks = [tracks[i] for i in rows]
+        st.take(rows)
+        self._poses = poses[alive]
 
     def _output(self, t: float) -> Frame:
         cfg = self.config
         out = [
-            tr for tr in self._tracks if tr.status is TrackStatus.CONFIRMED or cfg.output_tentative
+            i
+            for i, tr in enumerate(self._tracks)
+            if tr.status is TrackStatus.CONFIRMED or cfg.output_tentative
         ]
         if not out:
             return Frame(t, self.out_layout.name, [])
         idx = self._out_idx
-        poses = np.stack([self._poses[tr.id] for tr in out])[:, idx]
-        age = t - np.stack([tr.observed_s for tr in out])[:, idx]
+        st = self._states
+        poses = self._poses[out][:, idx]
+        age = t - st.observed_s[out][:, idx]
         conf = np.round(np.clip(np.exp(-np.maximum(age, 0.0) / 0.5), 0.0, 1.0), 4)
-        names = out[0].body.joint_dof_names
-        angles = np.stack([tr.q for tr in out])[:, 7:].tolist()
+        names = self._template.joint_dof_names
+        angles = st.q[out, 7:].tolist()
         bodies = [
             Body(
-                id=tr.id,
-                keypoints_m=poses[i],
-                joint_angles=dict(zip(names, angles[i], strict=True)),
-                height=tr.body.height_m,
-                confidence=conf[i],
+                id=self._tracks[i].id,
+                keypoints_m=poses[k],
+                joint_angles=dict(zip(names, angles[k], strict=True)),
+                height=self._tracks[i].body.height_m,
+                confidence=conf[k],
             )
-            for i, tr in enumerate(out)
+            for k, i in enumerate(out)
         ]
         return Frame(t, self.out_layout.name, bodies)

@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from cometh.io import Device
 from cometh.model import BodyModel
+from cometh.model.batch import fk_batch
 
 __all__ = ["in_view", "initial_configuration"]
 
@@ -48,7 +49,8 @@ def initial_configuration(
         pos = 0.5 * (kp["left_hip"] + kp["right_hip"])
     else:
         pts = np.array([p for p in kp.values() if np.isfinite(p).all()])
-        ref = body.landmarks(neutral, [n for n in names if have(n)])
+        ref = fk_batch([body], neutral[None], body.landmark_set([n for n in names if have(n)]))
+        ref = ref.positions_m[0]
         pos = pts.mean(axis=0) - ref.mean(axis=0) + neutral[:3]
         pos[:2] = pts.mean(axis=0)[:2]
     return body.configuration(position_m=pos, yaw_rad=yaw)

@@ -1,8 +1,13 @@
-"""One tracked person: body model, configuration, Kalman state and life cycle.
+"""Tracked people: per-person bookkeeping and the batch of their numeric states.
 
 Life cycle: a body is born *tentative*; after ``confirm_hits`` ticks with a detection it
 is *confirmed*. An unseen body coasts on its prediction; a tentative one is deleted
 after ``tentative_timeout_s`` unseen, a confirmed one after ``coast_timeout_s``.
+
+The numbers the per-tick kernels work on — configurations, Kalman states, QP active
+sets, keypoint observation times and model placements — live in one
+:class:`BodyStates` of stacked arrays, row i for the aggregator's i-th track, so a tick
+needs no gathering or scattering of per-person arrays.
 """
 
 from __future__ import annotations
@@ -13,10 +18,9 @@ from enum import Enum
 import numpy as np
 from numpy.typing import NDArray
 
-from cometh.fusion.kalman import KalmanState
 from cometh.model import BodyModel, HeightEstimator
 
-__all__ = ["Track", "TrackStatus"]
+__all__ = ["BodyStates", "Track", "TrackStatus"]
 
 
 class TrackStatus(str, Enum):
@@ -26,25 +30,79 @@ class TrackStatus(str, Enum):
 
 @dataclass
 class Track:
-    """State of one person. ``q`` is the estimate at ``t_s``; the Kalman state holds the
-    tangent-space error (reset to zero after each step), rates and accelerations."""
+    """Bookkeeping of one person (its numeric state is its row of :class:`BodyStates`)."""
 
     id: int
     body: BodyModel
-    q: NDArray[np.float64]
-    kf: KalmanState
     heights: HeightEstimator
-    t_s: float
+    t_s: float  # time of its state (the last tick)
     born_s: float
     last_seen_s: float
     status: TrackStatus = TrackStatus.TENTATIVE
     hits: int = 1
-    observed_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     scale_version: tuple[float, ...] = ()
-    active: NDArray[np.int8] | None = None  # QP active bounds of the last fit (warm start)
     seen_by: set[str] = field(default_factory=set)  # devices that detected it while tentative
     support: int = 0  # detections while tentative
     contradictions: int = 0  # ticks a device that should have seen it did not
 
     def unseen_for(self, t_s: float) -> float:
         return t_s - self.last_seen_s
+
+
+@dataclass
+class BodyStates:
+    """Stacked numeric states of B bodies.
+
+    Attributes:
+        q: (B, nq) configuration at the last tick.
+        kf_x: (B, nv, 3) Kalman states (tangent-space error, kept at 0 between ticks;
+            rate; acceleration) and kf_P (B, nv, 3, 3) their covariances.
+        active: (B, nv) int8 QP active set of the last fit (warm start).
+        observed_s: (B, N) last time each internal keypoint was observed (-inf: never).
+        placed_m: (B, ., 3) each body model's :attr:`BodyModel.placements_m`.
+    """
+
+    q: NDArray[np.float64]
+    kf_x: NDArray[np.float64]
+    kf_P: NDArray[np.float64]
+    active: NDArray[np.int8]
+    observed_s: NDArray[np.float64]
+    placed_m: NDArray[np.float64]
+
+    @classmethod
+    def empty(cls, body: BodyModel, n_keypoints: int) -> BodyStates:
+        nq, nv = body.nq, body.nv
+        return cls(
+            np.zeros((0, nq)), np.zeros((0, nv, 3)), np.zeros((0, nv, 3, 3)),
+            np.zeros((0, nv), dtype=np.int8), np.zeros((0, n_keypoints)),
+            np.zeros((0, *body.placements_m.shape)),
+        )  # fmt: skip
+
+    def append(
+        self,
+        q: NDArray[np.float64],
+        kf_x: NDArray[np.float64],
+        kf_P: NDArray[np.float64],
+        observed_s: NDArray[np.float64],
+        placed_m: NDArray[np.float64],
+    ) -> None:
+        """Add one body's row (its active set starts empty)."""
+        self.q = np.concatenate([self.q, q[None]])
+        self.kf_x = np.concatenate([self.kf_x, kf_x[None]])
+        self.kf_P = np.concatenate([self.kf_P, kf_P[None]])
+        self.active = np.concatenate([self.active, np.zeros((1, self.active.shape[1]), np.int8)])
+        self.observed_s = np.concatenate([self.observed_s, observed_s[None]])
+        self.placed_m = np.concatenate([self.placed_m, placed_m[None]])
+
+    def take(self, rows: list[int]) -> None:
+        """Keep the rows ``rows``, in that order."""
+        idx = np.asarray(rows, dtype=np.intp)
+        self.q, self.kf_x, self.kf_P = self.q[idx], self.kf_x[idx], self.kf_P[idx]
+        self.active, self.observed_s = self.active[idx], self.observed_s[idx]
+        self.placed_m = self.placed_m[idx]
+
+    def add_keypoints(self, n: int) -> None:
+        """Extend the observation times by ``n`` never-seen keypoints."""
+        self.observed_s = np.concatenate(
+            [self.observed_s, np.full((self.observed_s.shape[0], n), -np.inf)], axis=1
+        )

@@ -25,7 +25,13 @@ from cometh.errors import ModelError
 from cometh.model.body import _SKEW_AT, _SKEW_FROM, _SKEW_SIGN, BodyModel, LandmarkSet
 from cometh.model.kernels import fk_kernel
 
-__all__ = ["KinematicsBatch", "fk_batch", "fk_batch_pinocchio", "integrate_batch"]
+__all__ = [
+    "KinematicsBatch",
+    "difference_batch",
+    "fk_batch",
+    "fk_batch_pinocchio",
+    "integrate_batch",
+]
 
 
 @dataclass(frozen=True)
@@ -127,4 +133,17 @@ def integrate_batch(
     out = np.empty_like(q)
     for b, body in enumerate(models):
         out[b] = pin.integrate(body.model, q[b], dq[b])
+    return out
+
+
+def difference_batch(
+    models: Sequence[BodyModel], q0: NDArray[np.floating], q1: NDArray[np.floating]
+) -> NDArray[np.float64]:
+    """``q1_b ⊖ q0_b`` for every body: (B, nv) from two (B, nq)."""
+    a = np.asarray(q0, dtype=float)
+    b = np.asarray(q1, dtype=float)
+    nv = models[0].nv if models else 0
+    out = np.empty((len(models), nv))
+    for i, body in enumerate(models):
+        out[i] = pin.difference(body.model, a[i], b[i])
     return out

@@ -332,8 +332,11 @@ class BodyModel:
         return self.configuration()
 
     def _standing_root(self) -> NDArray[np.float64]:
+        from cometh.model.batch import fk_batch  # the compiled kinematics (imports body)
+
         q = pin.neutral(self.model)
-        z = self.landmarks(q, self.definition.landmark_names)[:, 2].min()
+        lset = self.landmark_set(self.definition.landmark_names)
+        z = fk_batch([self], q[None], lset).positions_m[0, :, 2].min()
         return np.array([0.0, 0.0, -z])
 
     def joint_angles(self, q: NDArray[np.floating]) -> dict[str, float]:

@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cometh.fusion.association import association_cost
+from cometh.fusion.association import assign, association_cost
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.kalman import KalmanState, initial_state, predict, update
 from cometh.fusion.kernels import (
+    assign_by_group,
     ca_predict,
     clean_rows,
+    hungarian,
     kalman_correct,
     kappa2_cost,
     qp_terms,
@@ -221,3 +223,35 @@ def test_step_box_matches_step_bounds_and_pins_unobserved_dofs(with_dt: bool) ->
         assert np.all(lo[~keep] == 0) and np.all(hi[~keep] == 0)
     assert not moving[0, body.dof_index("knee_flexion_r")]
     assert moving[0, body.dof_index("elbow_flexion_l")]
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 5), (7, 7), (6, 12), (12, 20)])
+@pytest.mark.parametrize("seed", range(5))
+def test_hungarian_matches_scipy(shape: tuple[int, int], seed: int) -> None:
+    from scipy.optimize import linear_sum_assignment
+
+    rng = np.random.default_rng(seed)
+    cost = rng.uniform(0, 1, shape)
+    cost[rng.random(shape) < 0.3] = 1e9  # forbidden pairs, as assign() masks them
+    cols = hungarian(cost)
+    rows_ref, cols_ref = linear_sum_assignment(cost)
+    assert len(set(cols.tolist())) == shape[0]
+    assert cost[np.arange(shape[0]), cols].sum() == pytest.approx(
+        cost[rows_ref, cols_ref].sum(), rel=1e-12
+    )
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_assign_by_group_is_assign_per_device(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_b, n_m, n_g = int(rng.integers(0, 8)), int(rng.integers(1, 30)), 4
+    cost = rng.uniform(0, 1.2, (n_b, n_m))
+    cost[rng.random(cost.shape) < 0.1] = np.inf
+    group = rng.integers(0, n_g, n_m).astype(np.int64)
+    got = assign_by_group(cost, group, n_g, 0.6)
+    want = np.full(n_m, -1)
+    for gi in range(n_g):
+        cols = np.flatnonzero(group == gi)
+        for b, a in assign(cost[:, cols], 0.6).pairs:
+            want[cols[a]] = b
+    np.testing.assert_array_equal(got, want)

@@ -25,12 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cometh.errors import CometError, ConfigError
-from cometh.fusion.association import assign, group_detections
+from cometh.fusion.association import group_detections
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.geometry import in_view, initial_configuration
 from cometh.fusion.ik import solve_ik, solve_ik_batch
 from cometh.fusion.kalman import initial_state
-from cometh.fusion.kernels import ca_predict, kalman_correct, kappa2_cost
+from cometh.fusion.kernels import assign_by_group, ca_predict, kalman_correct, kappa2_cost
 from cometh.fusion.merge import merge_detections
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.preprocess import Observations, message_problem, preprocess_messages
@@ -214,12 +214,15 @@ class Aggregator:
             full = swap_permutations(self._names).get("full")
             perm = np.zeros(0, dtype=np.int64) if full is None else full.astype(np.int64)
             cost = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
-            for device in sorted(set(obs.devices)):
-                rows = [j for j, d in enumerate(obs.devices) if d == device]
-                res = assign(cost[:, rows], cfg.gate_m)
-                for b, j in res.pairs:
-                    assigned.setdefault(b, []).append(rows[j])
-                leftovers.extend(rows[j] for j in res.unassigned_detections)
+            # Each device's detections to the bodies (Hungarian, gated): assign() per device.
+            devices = {d: i for i, d in enumerate(sorted(set(obs.devices)))}
+            group = np.array([devices[d] for d in obs.devices], dtype=np.int64)
+            body_of = assign_by_group(cost, group, len(devices), cfg.gate_m).tolist()
+            for j, b in enumerate(body_of):
+                if b < 0:
+                    leftovers.append(j)
+                else:
+                    assigned.setdefault(b, []).append(j)
         else:
             leftovers = list(range(len(obs.devices)))
         self._corroborate(assigned, obs, {m.device for m in ready}, kin.positions_m)
@@ -344,7 +347,7 @@ class Aggregator:
             velocity_scale=cfg.velocity_limit_scale, max_iterations=cfg.ik_max_iterations,
             tolerance_m=cfg.ik_tolerance_m, warm=warm,
             start=KinematicsBatch(kin.positions_m[sel], kin.jacobians[sel]),
-            model_stop=cfg.ik_model_stop, solver=cfg.qp_solver,
+            model_stop=cfg.ik_model_stop, solver=cfg.qp_solver, placements_m=st.placed_m[sel],
         )  # fmt: skip
         z = difference_batch(models, q0, ik.q)
         r = np.full(z.shape, cfg.kf_measurement_noise)

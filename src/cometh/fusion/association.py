@@ -4,8 +4,8 @@ the detections no body claimed into new people.
 The cost between a body b and a detection j is the **second smallest** keypoint distance
 between the detection and the body's predicted pose (the smallest may be a lucky
 outlier; paper eq. 1): ``W[b, j] = κ₂({‖X_j[k] − FK(B_b)[k]‖ : k observed in X_j})``.
-Pairs costing more than the gate are never assigned; the Hungarian algorithm
-(``scipy.optimize.linear_sum_assignment``) picks the cheapest assignment of the rest.
+Pairs costing more than the gate are never assigned; the Hungarian algorithm (compiled,
+:func:`cometh.fusion.kernels.hungarian`) picks the cheapest assignment of the rest.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
+
+from cometh.fusion.kernels import hungarian
 
 __all__ = ["Association", "assign", "association_cost", "group_detections", "kappa2"]
 
@@ -73,7 +74,11 @@ def assign(cost: NDArray[np.floating], gate: float) -> Association:
         return Association([], list(range(nb)), list(range(nd)))
     allowed = c <= gate  # NaN and inf compare False (inf only when gate is inf)
     allowed &= np.isfinite(c)
-    rows, cols = linear_sum_assignment(np.where(allowed, c, _BIG))
+    masked = np.where(allowed, c, _BIG)
+    if nb <= nd:  # the compiled Hungarian (rows <= columns), else on the transpose
+        rows, cols = np.arange(nb), hungarian(masked)
+    else:
+        rows, cols = hungarian(np.ascontiguousarray(masked.T)), np.arange(nd)
     keep = allowed[rows, cols]
     r, k = rows[keep].tolist(), cols[keep].tolist()
     used_b, used_d = set(r), set(k)

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from cometh.errors import ConfigError
 from cometh.fusion.boxqp import solve_box_qp_batch
-from cometh.fusion.kernels import qp_terms, step_box, step_fit
+from cometh.fusion.kernels import information, qp_terms, step_box, step_fit
 from cometh.fusion.qp import (
     QPBatch,
     QPProblem,
@@ -135,6 +135,7 @@ def solve_ik_batch(
     start: KinematicsBatch | None = None,
     model_stop: bool = True,
     solver: str = "active-set",
+    placements_m: NDArray[np.float64] | None = None,
 ) -> IKBatchResult:
     """Fit B bodies, each iterating the QP from its ``q0`` until its weighted squared
     residual converges; bodies that have stopped leave the batch.
@@ -159,6 +160,7 @@ def solve_ik_batch(
         model_stop: allow the model-agreement stop when ``dt_s`` is given; a first fit
             from a rough guess always iterates on the residual alone.
         solver: one of :data:`QP_SOLVERS`.
+        placements_m: the models' placements stacked (see :func:`fk_batch`), if at hand.
     """
     n_b = len(models)
     q = np.array(q0, dtype=float).reshape(n_b, -1)
@@ -186,7 +188,9 @@ def solve_ik_batch(
     cols = cols.astype(np.int64)
     limits = models[0] if n_b else None
     no_dt = np.zeros(0)
-    placed = np.stack([m.placements_m for m in models]) if n_b else None
+    placed = placements_m
+    if placed is None and n_b:
+        placed = np.stack([m.placements_m for m in models])
     while live.size and limits is not None and iters[live[0]] < max_iterations:
         every = live.size == n_b  # views, not copies, while no body has stopped
         sel: slice | NDArray[np.intp] = slice(None) if every else live
@@ -228,7 +232,8 @@ def solve_ik_batch(
             stop |= np.abs(now - np.sqrt(np.maximum(fit_model[better], 0.0) / ws)) <= tolerance_m
         converged[idx[stop]] = True
         live = idx[~stop]
-    info = np.einsum("bn,bnij,bnij->bj", w, J, J)
+    info = np.empty((n_b, nv))
+    information(J, w, cols_ptr, cols, info)
     return IKBatchResult(q, iters, fit, start_cost, converged, active, info, pos)
 
 

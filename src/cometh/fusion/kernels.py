@@ -12,6 +12,11 @@ fuser's small arrays (12 keypoints × 3 coordinates, a few dozen detections per 
   g, and :func:`cometh.fusion.qp.step_bounds_batch`; :func:`step_fit` — the residuals
   of an IK step;
 - :func:`filter_detections` — the filters and weights of pre-processing;
+- :func:`merge_rows` — the per-body weighted means of :mod:`cometh.fusion.merge`;
+- :func:`information` — the diagonal of an IK fit's information matrix;
+- :func:`hungarian` — ``scipy.optimize.linear_sum_assignment`` for the small matrices
+  of one device's detections against the bodies, and :func:`assign_by_group` —
+  :func:`cometh.fusion.association.assign` for every device at once.
 - :func:`ca_predict`, :func:`kalman_correct` — :func:`cometh.fusion.kalman.predict` and
   :func:`cometh.fusion.kalman.update`, in place.
 """
@@ -23,11 +28,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "assign_by_group",
     "ca_predict",
     "clean_rows",
     "filter_detections",
+    "hungarian",
+    "information",
     "kalman_correct",
     "kappa2_cost",
+    "merge_rows",
     "qp_terms",
     "step_box",
     "step_fit",
@@ -378,3 +387,144 @@ def step_fit(
                 f_mod += w[b, k] * lin * lin
         fit_new[b] = f_new
         fit_model[b] = f_mod
+
+
+@numba.njit(cache=True)
+def merge_rows(
+    x: NDArray[np.float64],  # (R, N, 3) cleaned detections (NaN: missing)
+    w: NDArray[np.float64],  # (R, N) weights
+    owner: NDArray[np.int64],  # (R,) body of each row
+    targets: NDArray[np.float64],  # out (B, N, 3), zero-filled by the caller
+    wsum: NDArray[np.float64],  # out (B, N), zero-filled by the caller
+) -> None:  # pragma: no cover - compiled
+    """Per body and keypoint the weighted mean of its detections' finite keypoints."""
+    for r in range(x.shape[0]):
+        b = owner[r]
+        for k in range(x.shape[1]):
+            wk = w[r, k]
+            if wk > 0.0 and np.isfinite(x[r, k, 0] + x[r, k, 1] + x[r, k, 2]):
+                wsum[b, k] += wk
+                for c in range(3):
+                    targets[b, k, c] += wk * x[r, k, c]
+    for b in range(targets.shape[0]):
+        for k in range(targets.shape[1]):
+            if wsum[b, k] > 0.0:
+                for c in range(3):
+                    targets[b, k, c] /= wsum[b, k]
+
+
+@numba.njit(cache=True)
+def information(
+    J: NDArray[np.float64],  # (B, n, 3, nv)
+    w: NDArray[np.float64],  # (B, n)
+    cols_ptr: NDArray[np.int64],
+    cols: NDArray[np.int64],
+    out: NDArray[np.float64],  # out (B, nv)
+) -> None:  # pragma: no cover - compiled
+    """Diagonal of Σ_k W_k J_kᵀJ_k per body."""
+    out[:] = 0.0
+    for b in range(J.shape[0]):
+        for k in range(J.shape[1]):
+            if w[b, k] <= 0.0:
+                continue
+            for ii in range(cols_ptr[k], cols_ptr[k + 1]):
+                i = cols[ii]
+                out[b, i] += w[b, k] * (
+                    J[b, k, 0, i] ** 2 + J[b, k, 1, i] ** 2 + J[b, k, 2, i] ** 2
+                )
+
+
+@numba.njit(cache=True)
+def hungarian(cost: NDArray[np.float64]) -> NDArray[np.int64]:  # pragma: no cover - compiled
+    """Minimum-cost assignment of a finite (n, m) cost matrix with n ≤ m: the column of
+    each row. The shortest-augmenting-path Hungarian algorithm with potentials (Kuhn 1955;
+    Munkres 1957; the O(n²m) form of Jonker & Volgenant 1987)."""
+    n, m = cost.shape
+    u = np.zeros(n + 1)
+    v = np.zeros(m + 1)
+    p = np.zeros(m + 1, dtype=np.int64)  # p[j]: row (1-based) assigned to column j
+    way = np.zeros(m + 1, dtype=np.int64)
+    minv = np.empty(m + 1)
+    used = np.empty(m + 1, dtype=np.bool_)
+    for i in range(1, n + 1):
+        p[0] = i
+        j0 = 0
+        minv[:] = np.inf
+        used[:] = False
+        while True:
+            used[j0] = True
+            i0 = p[j0]
+            delta = np.inf
+            j1 = 0
+            for j in range(1, m + 1):
+                if not used[j]:
+                    cur = cost[i0 - 1, j - 1] - u[i0] - v[j]
+                    if cur < minv[j]:
+                        minv[j] = cur
+                        way[j] = j0
+                    if minv[j] < delta:
+                        delta = minv[j]
+                        j1 = j
+            for j in range(m + 1):
+                if used[j]:
+                    u[p[j]] += delta
+                    v[j] -= delta
+                else:
+                    minv[j] -= delta
+            j0 = j1
+            if p[j0] == 0:
+                break
+        while True:
+            j1 = way[j0]
+            p[j0] = p[j1]
+            j0 = j1
+            if j0 == 0:
+                break
+    out = np.full(n, -1, dtype=np.int64)
+    for j in range(1, m + 1):
+        if p[j] != 0:
+            out[p[j] - 1] = j - 1
+    return out
+
+
+@numba.njit(cache=True)
+def assign_by_group(
+    cost: NDArray[np.float64],  # (B, M) association cost of every body and detection
+    group: NDArray[np.int64],  # (M,) device index of each detection, 0..G-1
+    n_groups: int,
+    gate: float,
+) -> NDArray[np.int64]:  # pragma: no cover - compiled
+    """:func:`cometh.fusion.association.assign` for every device's detections at once:
+    the body assigned to each detection (-1 for none); pairs above ``gate`` or not finite
+    are forbidden (cost 1e9 in the Hungarian, then dropped)."""
+    n_b, n_m = cost.shape
+    out = np.full(n_m, -1, dtype=np.int64)
+    if n_b == 0:
+        return out
+    cols = np.empty(n_m, dtype=np.int64)
+    for gi in range(n_groups):
+        n = 0
+        for j in range(n_m):
+            if group[j] == gi:
+                cols[n] = j
+                n += 1
+        if n == 0:
+            continue
+        sub = np.empty((n_b, n))
+        for b in range(n_b):
+            for a in range(n):
+                c = cost[b, cols[a]]
+                sub[b, a] = c if (c <= gate and np.isfinite(c)) else 1e9
+        if n_b <= n:
+            col_of_row = hungarian(sub)
+            for b in range(n_b):
+                a = col_of_row[b]
+                if sub[b, a] < 1e9:
+                    out[cols[a]] = b
+        else:
+            row_of_col = hungarian(np.ascontiguousarray(sub.T))
+            for a in range(n):
+                b = row_of_col[a]
+                if sub[b, a] < 1e9:
+                    out[cols[a]] = b
+    return out

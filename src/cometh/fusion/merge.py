@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cometh.fusion.config import FusionConfig
-from cometh.fusion.kernels import clean_rows
+from cometh.fusion.kernels import clean_rows, merge_rows
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.swap import swap_permutations
 
@@ -82,13 +82,7 @@ def merge_detections(
         x, pred, conf, perm_rows, cfg.swap_margin, cfg.keypoint_gate_m, bones.a, bones.b,
         lengths, cfg.bone_tolerance, cfg.bone_tolerance_m, removed, swapped,
     )  # fmt: skip
-    ok = np.isfinite(x).all(axis=2) & (w > 0)
-    w = np.where(ok, w, 0.0)
-    one_hot = np.zeros((n_b, x.shape[0]))
-    one_hot[owner, np.arange(x.shape[0])] = 1.0
-    wsum = one_hot @ w
-    xw = np.where(ok[:, :, None], x, 0.0) * w[:, :, None]
-    xsum = (one_hot @ xw.reshape(x.shape[0], -1)).reshape(n_b, -1, 3)
-    seen = wsum > 0
-    targets = np.where(seen[:, :, None], xsum / np.where(seen, wsum, 1.0)[:, :, None], 0.0)
+    targets = np.zeros((n_b, x.shape[1], 3))
+    wsum = np.zeros((n_b, x.shape[1]))
+    merge_rows(x, np.ascontiguousarray(w), np.asarray(owner, dtype=np.int64), targets, wsum)
     return MergedTargets(targets, wsum, x, int((swapped >= 0).sum()), int(removed.sum()))

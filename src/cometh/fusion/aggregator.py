@@ -30,7 +30,13 @@ from cometh.fusion.config import FusionConfig
 from cometh.fusion.geometry import in_view, initial_configuration
 from cometh.fusion.ik import solve_ik, solve_ik_batch
 from cometh.fusion.kalman import initial_state
-from cometh.fusion.kernels import assign_by_group, ca_predict, kalman_correct, kappa2_cost
+from cometh.fusion.kernels import (
+    assign_by_group,
+    ca_predict,
+    kalman_correct,
+    kappa2_cost,
+    mean_distances,
+)
 from cometh.fusion.merge import merge_detections
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.preprocess import Observations, message_problem, preprocess_messages
@@ -447,10 +453,7 @@ class Aggregator:
             [tracks[i].body for i in keep], st.q[keep], self._lset, placements_m=st.placed_m[keep]
         ).positions_m
         # Mean keypoint distance between every two bodies, then the elder-first sweep.
-        diff = poses[:, None] - poses[None, :]
-        close = (
-            np.sqrt(np.einsum("abkc,abkc->abk", diff, diff)).mean(axis=2) < cfg.duplicate_merge_m
-        ).tolist()
+        close = (mean_distances(poses) < cfg.duplicate_merge_m).tolist()
         alive: list[int] = []
         for a in range(len(keep)):
             if any(close[b][a] for b in alive):
@@ -460,8 +463,9 @@ class Aggregator:
                 alive.append(a)
         alive.sort(key=lambda a: tracks[keep[a]].id)
         rows = [keep[a] for a in alive]
-        self._tracks = [tracks[i] for i in rows]
-        st.take(rows)
+        if rows != list(range(len(tracks))):
+            self._tracks = [tracks[i] for i in rows]
+            st.take(rows)
         self._poses = poses[alive]
 
     def _output(self, t: float) -> Frame:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from cometh.errors import ConfigError
 from cometh.fusion.boxqp import solve_box_qp_batch
-from cometh.fusion.kernels import information, qp_terms, step_box, step_fit
+from cometh.fusion.kernels import ik_progress, information, qp_terms, step_box, step_fit
 from cometh.fusion.qp import (
     QPBatch,
     QPProblem,
@@ -183,9 +183,7 @@ def solve_ik_batch(
     dt = None if dt_s is None else np.asarray(dt_s, dtype=float).reshape(n_b)
     exact_ok = model_stop and dt is not None
     live = np.arange(n_b)
-    rows, cols = np.nonzero(landmarks.support)
-    cols_ptr = np.searchsorted(rows, np.arange(len(landmarks.frames) + 1)).astype(np.int64)
-    cols = cols.astype(np.int64)
+    cols_ptr, cols = landmarks.cols_ptr, landmarks.cols  # the DOFs moving each landmark
     limits = models[0] if n_b else None
     no_dt = np.zeros(0)
     placed = placements_m
@@ -217,21 +215,21 @@ def solve_ik_batch(
         taken = taken_l + dq
         cost_new = fit_new + prior * np.einsum("bi,bi->b", taken, taken) if prior else fit_new
         iters[sel] += 1
-        better = cost_new <= cost[sel]  # else a linearisation overshoot: keep the iterate
-        converged[live[~better]] = True
-        idx = live[better]
-        gain = cost[idx] - cost_new[better]
-        q[idx], r[idx], J[idx] = q_new[better], r_new[better], kin_new.jacobians[better]
-        pos[idx], dq_taken[idx] = kin_new.positions_m[better], taken[better]
-        cost[idx], fit[idx] = cost_new[better], fit_new[better]
-        ws = wsum[idx]
-        now = np.sqrt(np.maximum(fit[idx], 0.0) / ws)
-        rms_gain = np.sqrt(np.maximum(fit[idx] + gain, 0.0) / ws) - now
-        stop = (rms_gain <= tolerance_m) | ~dq[better].any(axis=1)
-        if exact_ok:  # the model was exact: the new point already minimises the true cost
-            stop |= np.abs(now - np.sqrt(np.maximum(fit_model[better], 0.0) / ws)) <= tolerance_m
-        converged[idx[stop]] = True
-        live = idx[~stop]
+        better, stop = np.empty(m, dtype=bool), np.empty(m, dtype=bool)
+        ik_progress(
+            cost[sel], cost_new, fit_new, fit_model, wsum[sel], dq, tolerance_m, exact_ok,
+            better, stop,
+        )  # fmt: skip  # an overshoot (not better) is undone and ends the fit
+        if every and better.all():  # the common case: take the new arrays as they are
+            q, r, J, pos, dq_taken = q_new, r_new, kin_new.jacobians, kin_new.positions_m, taken
+            cost, fit = cost_new.copy(), fit_new.copy()
+        else:
+            idx = live[better]
+            q[idx], r[idx], J[idx] = q_new[better], r_new[better], kin_new.jacobians[better]
+            pos[idx], dq_taken[idx] = kin_new.positions_m[better], taken[better]
+            cost[idx], fit[idx] = cost_new[better], fit_new[better]
+        converged[live[stop]] = True
+        live = live[~stop]
     info = np.empty((n_b, nv))
     information(J, w, cols_ptr, cols, info)
     return IKBatchResult(q, iters, fit, start_cost, converged, active, info, pos)

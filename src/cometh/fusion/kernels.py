@@ -9,8 +9,8 @@ fuser's small arrays (12 keypoints × 3 coordinates, a few dozen detections per 
 - :func:`clean_rows` — :func:`cometh.fusion.swap.correct_swaps` (for the rows of
   confirmed bodies) followed by :func:`cometh.fusion.outliers.remove_outliers_batch`;
 - :func:`qp_terms`, :func:`step_box` — :func:`cometh.fusion.qp.build_qp_batch`'s H and
-  g, and :func:`cometh.fusion.qp.step_bounds_batch`; :func:`step_fit` — the residuals
-  of an IK step;
+  g, and :func:`cometh.fusion.qp.step_bounds_batch`; :func:`step_fit` and
+  :func:`ik_progress` — the residuals and stopping rules of an IK step;
 - :func:`filter_detections` — the filters and weights of pre-processing;
 - :func:`merge_rows` — the per-body weighted means of :mod:`cometh.fusion.merge`;
 - :func:`information` — the diagonal of an IK fit's information matrix;
@@ -33,9 +33,11 @@ __all__ = [
     "clean_rows",
     "filter_detections",
     "hungarian",
+    "ik_progress",
     "information",
     "kalman_correct",
     "kappa2_cost",
+    "mean_distances",
     "merge_rows",
     "qp_terms",
     "step_box",
@@ -528,3 +530,51 @@ def assign_by_group(
                 if sub[b, a] < 1e9:
                     out[cols[a]] = b
     return out
+
+
+@numba.njit(cache=True)
+def mean_distances(poses: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(B, B) mean keypoint distance between every two poses (B, K, 3)."""  # pragma: no cover
+    n_b, n_k = poses.shape[0], poses.shape[1]
+    out = np.zeros((n_b, n_b))
+    for a in range(n_b):
+        for b in range(a + 1, n_b):
+            tot = 0.0
+            for k in range(n_k):
+                dx = poses[a, k, 0] - poses[b, k, 0]
+                dy = poses[a, k, 1] - poses[b, k, 1]
+                dz = poses[a, k, 2] - poses[b, k, 2]
+                tot += np.sqrt(dx * dx + dy * dy + dz * dz)
+            out[a, b] = out[b, a] = tot / n_k
+    return out
+
+
+@numba.njit(cache=True)
+def ik_progress(
+    cost_old: NDArray[np.float64],  # (m,) cost before the step
+    cost_new: NDArray[np.float64],  # (m,) cost after it
+    fit_new: NDArray[np.float64],  # (m,) weighted squared residual after it
+    fit_model: NDArray[np.float64],  # (m,) the same as the linearised model predicted
+    wsum: NDArray[np.float64],  # (m,) total weight
+    dq: NDArray[np.float64],  # (m, nv) the step
+    tolerance_m: float,
+    model_stop: bool,
+    better: NDArray[np.bool_],  # out (m,): the step lowered the cost (else it is undone)
+    stop: NDArray[np.bool_],  # out (m,): the fit has converged
+) -> None:  # pragma: no cover - compiled
+    """The stopping rules of :func:`cometh.fusion.ik.solve_ik_batch` for one iteration."""
+    for b in range(cost_old.shape[0]):
+        better[b] = cost_new[b] <= cost_old[b]
+        if not better[b]:
+            stop[b] = True
+            continue
+        now = np.sqrt(max(fit_new[b], 0.0) / wsum[b])
+        before = np.sqrt(max(fit_new[b] + cost_old[b] - cost_new[b], 0.0) / wsum[b])
+        moved = False
+        for i in range(dq.shape[1]):
+            if dq[b, i] != 0.0:
+                moved = True
+                break
+        stop[b] = before - now <= tolerance_m or not moved
+        if model_stop and abs(now - np.sqrt(max(fit_model[b], 0.0) / wsum[b])) <= tolerance_m:
+            stop[b] = True

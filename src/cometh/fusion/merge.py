@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.kernels import clean_rows, merge_rows
 from cometh.fusion.outliers import BoneSet
-from cometh.fusion.swap import swap_permutations
+from cometh.fusion.swap import swap_matrix
 
 __all__ = ["MergedTargets", "merge_detections"]
 
@@ -73,8 +73,7 @@ def merge_detections(
     n_b, n_r = predicted_m.shape[0], x.shape[0]
     pred = np.ascontiguousarray(np.asarray(predicted_m, dtype=float)[owner])
     conf = np.ascontiguousarray(np.asarray(confirmed, dtype=bool)[owner])
-    perms = swap_permutations(names)
-    perm_rows = np.array([perms[k] for k in perms], dtype=np.int64).reshape(len(perms), -1)
+    perm_rows = swap_matrix(names)
     lengths = np.asarray(heights_m, dtype=float)[owner, None] * bones.length_m
     removed = np.zeros(x.shape[:2], dtype=bool)
     swapped = np.zeros(n_r, dtype=np.int64)

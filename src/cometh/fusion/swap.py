@@ -18,7 +18,14 @@ from numpy.typing import NDArray
 
 from cometh.layouts import Layout, get_layout
 
-__all__ = ["SwapBatch", "SwapResult", "correct_swap", "correct_swaps", "swap_permutations"]
+__all__ = [
+    "SwapBatch",
+    "SwapResult",
+    "correct_swap",
+    "correct_swaps",
+    "swap_matrix",
+    "swap_permutations",
+]
 
 _ARM = ("shoulder", "elbow", "wrist", "hand")
 _LEG = ("hip", "knee", "ankle", "heel", "big_toe", "small_toe")
@@ -45,6 +52,19 @@ def swap_permutations(layout: str | Layout | tuple[str, ...]) -> dict[str, NDArr
     arms-only and legs-only swaps; a kind that changes nothing is absent."""
     names = layout if isinstance(layout, tuple) else get_layout(layout).keypoints
     return _perms(names)
+
+
+def swap_matrix(names: tuple[str, ...]) -> NDArray[np.int64]:
+    """The permutations of :func:`swap_permutations` stacked (S, K), in its order."""
+    return _matrix(names)
+
+
+@lru_cache(maxsize=64)
+def _matrix(names: tuple[str, ...]) -> NDArray[np.int64]:
+    perms = _perms(names)
+    m = np.array([perms[k] for k in perms], dtype=np.int64).reshape(len(perms), len(names))
+    m.flags.writeable = False
+    return m
 
 
 @lru_cache(maxsize=64)

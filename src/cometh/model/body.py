@@ -50,6 +50,9 @@ class LandmarkSet:
     chain_ptr: NDArray[np.int64] = field(default_factory=lambda: np.zeros(1, np.int64))
     chain: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     """The joints supporting landmark i are ``chain[chain_ptr[i]:chain_ptr[i + 1]]``."""
+    cols_ptr: NDArray[np.int64] = field(default_factory=lambda: np.zeros(1, np.int64))
+    cols: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    """The tangent coordinates moving landmark i (``support`` as CSR), ascending."""
 
 
 @dataclass(frozen=True)
@@ -368,9 +371,13 @@ class BodyModel:
         chains = [[int(a) for a in m.supports[int(j)] if a > 0] for j in joints]
         ptr = np.cumsum([0] + [len(c) for c in chains]).astype(np.int64)
         chain = np.array([a for c in chains for a in c], dtype=np.int64)
+        support = self._support[joints]
+        rows, cols = np.nonzero(support)
+        cols_ptr = np.searchsorted(rows, np.arange(len(joints) + 1)).astype(np.int64)
         return LandmarkSet(
-            tuple(names), frames, joints, self._support[joints], np.array(idx, np.intp), ptr, chain
-        )
+            tuple(names), frames, joints, support, np.array(idx, np.intp), ptr, chain,
+            cols_ptr, cols.astype(np.int64),
+        )  # fmt: skip
 
     def fk(
         self,

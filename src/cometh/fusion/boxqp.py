@@ -59,6 +59,9 @@ _BLOCK_TRIES = 3  # block exchanges allowed without progress before single pivot
 # DAQP's default primal_tol (1e-6, absolute) lets free variables overshoot a bound by up to
 # 1e-6, which is not exact on small boxes; 1e-12 makes its answer exact.
 _DAQP_PRIMAL_TOL = 1e-12
+# Reassociated and contracted (FMA) arithmetic in the linear algebra only; NaN and inf keep
+# their IEEE meaning (no "nnan"/"ninf"), so the checks on them stay valid.
+_FAST = {"reassoc", "contract"}
 
 
 @dataclass(frozen=True)
@@ -79,7 +82,7 @@ class BoxQPBatch:
     fallback: NDArray[np.bool_]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", fastmath=_FAST)
 def _dot(
     a: NDArray[np.float64], b: NDArray[np.float64], m: int
 ) -> float:  # pragma: no cover - compiled
@@ -101,7 +104,7 @@ def _dot(
     return (s0 + s1) + (s2 + s3)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=_FAST)
 def _cholesky(L: NDArray[np.float64], m: int) -> bool:  # pragma: no cover - compiled
     """In place, H = LLᵀ of the lower triangle of L[:m, :m], row by row (left-looking, so
     that every inner product runs over two contiguous rows); False if H is not positive
@@ -118,7 +121,7 @@ def _cholesky(L: NDArray[np.float64], m: int) -> bool:  # pragma: no cover - com
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=_FAST)
 def _cholesky_solve(
     L: NDArray[np.float64], m: int, c: NDArray[np.float64]
 ) -> None:  # pragma: no cover - compiled
@@ -133,7 +136,7 @@ def _cholesky_solve(
             c[p] -= Li[p] * x
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=_FAST)
 def _active_set(
     H: NDArray[np.float64],
     g: NDArray[np.float64],
@@ -160,6 +163,7 @@ def _active_set(
     x = np.empty(n)
     c = np.empty(n)
     free = np.empty(n, dtype=np.int64)
+    nz = np.empty(n, dtype=np.int64)  # indices of the nonzero entries of x
     new = np.empty(n, dtype=np.int8)  # the new state of each exchanged variable, 2 if kept
     kkt_scale = kkt_tol / exchange_tol
     for b in range(B):
@@ -193,6 +197,7 @@ def _active_set(
         for k in range(1, max_iterations + 1):
             iterations[b] = k
             n_free = 0
+            n_nz = 0
             for i in range(n):
                 if A[i] == 0:
                     free[n_free] = i
@@ -200,17 +205,29 @@ def _active_set(
                     x[i] = 0.0
                 else:
                     x[i] = lob[i] if A[i] < 0 else upb[i]
+                    if x[i] != 0.0:  # only fixed variables off zero enter H_FA x_A
+                        nz[n_nz] = i
+                        n_nz += 1
             # The free block H_FF x_F = −(g_F + H_FA x_A), gathered into L and c.
             for p in range(n_free):
                 i = free[p]
-                c[p] = -(gb[i] + _dot(Hb[i], x, n))  # x_F = 0
+                Hi = Hb[i]
+                t = gb[i]
+                for a in range(n_nz):
+                    t += Hi[nz[a]] * x[nz[a]]
+                c[p] = -t
                 for q in range(p + 1):
-                    L[p, q] = Hb[i, free[q]]
+                    L[p, q] = Hi[free[q]]
             if not _cholesky(L, n_free):
                 break
             _cholesky_solve(L, n_free, c)
             for p in range(n_free):
                 x[free[p]] = c[p]
+            n_nz = 0  # the variables off zero now, for the multipliers r = Hx + g
+            for i in range(n):
+                if x[i] != 0.0:
+                    nz[n_nz] = i
+                    n_nz += 1
             # The exchange: free variables beyond a bound, fixed ones with a wrong-sign
             # multiplier (r·active > 0: r < 0 at a lower bound, r > 0 at an upper one).
             n_inf = 0
@@ -223,7 +240,10 @@ def _active_set(
                     elif x[i] < lob[i] - exchange_tol * (1.0 + abs(lob[i])):
                         new[i] = -1
                 elif lob[i] != upb[i]:
-                    r = gb[i] + _dot(Hb[i], x, n)
+                    r = gb[i]
+                    Hi = Hb[i]
+                    for a in range(n_nz):
+                        r += Hi[nz[a]] * x[nz[a]]
                     if r * A[i] > tol_r:
                         new[i] = 0
                 if new[i] != 2:

@@ -48,22 +48,22 @@ __all__ = [
 @numba.njit(cache=True, inline="always")
 def _kappa2(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: int,
             perm: NDArray[np.int64]) -> float:  # fmt: skip  # pragma: no cover - compiled
-    first = np.inf
+    first = np.inf  # the two smallest squared distances (sqrt only at the end)
     second = np.inf
     for k in range(det.shape[1]):
         kk = perm[k] if perm.shape[0] > 0 else k
         dx = pred[b, k, 0] - det[j, kk, 0]
         dy = pred[b, k, 1] - det[j, kk, 1]
         dz = pred[b, k, 2] - det[j, kk, 2]
-        d = np.sqrt(dx * dx + dy * dy + dz * dz)
-        if not np.isfinite(d):
+        d = dx * dx + dy * dy + dz * dz
+        if not d < np.inf:  # NaN (a missing keypoint) or inf
             continue
         if d < first:
             second = first
             first = d
         elif d < second:
             second = d
-    return second if np.isfinite(second) else first
+    return np.sqrt(second) if second < np.inf else np.sqrt(first)
 
 
 @numba.njit(cache=True)

@@ -16,6 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from cometh.model import BodyModel, HeightEstimator, fk_many
+from cometh.model.batch import fk_batch
 from cometh.model.height import _combine
 
 
@@ -101,6 +102,8 @@ def main() -> None:
     def has(obj: object, name: str) -> bool:
         return hasattr(obj, name)
 
+    qstack = np.stack(qs)
+    fk_batch(bodies, qstack, sets[0], jacobians=True)  # compile (or load) the kernel
     rows: list[tuple[str, Callable[[], object] | None]] = [
         ("FK, 1 body, 12 landmarks", lambda: bodies[0].fk(qs[0], sets[0])),
         ("FK + Jacobians, 1 body, 12 landmarks",
@@ -110,6 +113,11 @@ def main() -> None:
         ("FK, 7 bodies, 12 landmarks each", lambda: fk_many(bodies, qs, sets)),
         ("FK + Jacobians, 7 bodies, 12 landmarks each",
          lambda: fk_many(bodies, qs, sets, jacobians=True)),
+        ("compiled fk_batch, 7 bodies, 12 landmarks each",
+         lambda: fk_batch(bodies, qstack, sets[0])),
+        ("compiled fk_batch + Jacobians, 7 bodies, 12 landmarks each",
+         lambda: fk_batch(bodies, qstack, sets[0], jacobians=True)),
+        ("body copy (a birth) + set_height", lambda: bodies[0].copy().set_height(1.8)),
         ("rescale one segment", one_segment),
         ("rescale: set_height + set_segment_scales (all)", two_calls),
         ("rescale: set_geometry (all)", one_call if has(body, "set_geometry") else None),

@@ -179,6 +179,13 @@ class BodyModel:
             for a in m.supports[j]:
                 if a > 0:
                     self._support[j, m.idx_vs[a] : m.idx_vs[a] + m.nvs[a]] = True
+        # Per landmark: the joints that support it and the tangent coordinates moving it.
+        self._lm_chain = [
+            np.array([a for a in m.supports[int(j)] if a > 0], dtype=np.int64)
+            for j in self._lm_joint
+        ]
+        self._lm_cols = [np.flatnonzero(self._support[j]).astype(np.int64) for j in self._lm_joint]
+        self._lset_memo: dict[tuple[str, ...], LandmarkSet] = {}
         self._scales = {s.name: 1.0 for s in d.segments}
         self._height = float(height_m)
         self._apply_geometry()
@@ -360,6 +367,10 @@ class BodyModel:
         """Prepare a landmark selection: a list of names, a layout or a layout name."""
         if isinstance(names, (Layout, str)):
             names = get_layout(names).keypoints
+        key = tuple(names)
+        known = self._lset_memo.get(key)
+        if known is not None:  # a selection depends on the model's structure only
+            return known
         idx = []
         for n in names:
             if n not in self._lm_index:
@@ -367,17 +378,18 @@ class BodyModel:
             idx.append(self._lm_index[n])
         joints = self._lm_joint[idx]
         frames = tuple(self._lm_frames[i][0] for i in idx)
-        m = self.model
-        chains = [[int(a) for a in m.supports[int(j)] if a > 0] for j in joints]
-        ptr = np.cumsum([0] + [len(c) for c in chains]).astype(np.int64)
-        chain = np.array([a for c in chains for a in c], dtype=np.int64)
-        support = self._support[joints]
-        rows, cols = np.nonzero(support)
-        cols_ptr = np.searchsorted(rows, np.arange(len(joints) + 1)).astype(np.int64)
-        return LandmarkSet(
-            tuple(names), frames, joints, support, np.array(idx, np.intp), ptr, chain,
-            cols_ptr, cols.astype(np.int64),
+        chains = [self._lm_chain[i] for i in idx]
+        cols = [self._lm_cols[i] for i in idx]
+        if len(self._lset_memo) >= 32:  # a bounded memo: arbitrary name lists come and go
+            self._lset_memo.clear()
+        self._lset_memo[key] = made = LandmarkSet(
+            tuple(names), frames, joints, self._support[joints], np.array(idx, np.intp),
+            np.cumsum([0] + [len(c) for c in chains]).astype(np.int64),
+            np.concatenate([np.zeros(0, np.int64), *chains]),
+            np.cumsum([0] + [len(c) for c in cols]).astype(np.int64),
+            np.concatenate([np.zeros(0, np.int64), *cols]),
         )  # fmt: skip
+        return made
 
     def fk(
         self,

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from cometh.errors import ModelError
 from cometh.layouts import Layout, get_layout
 from cometh.model.definition import ModelDefinition, load_definition
+from cometh.model.kernels import ring_append
 
 __all__ = [
     "HeightEstimate",
@@ -295,6 +296,8 @@ class HeightEstimator:
         self._count = [0] * n_bones  # samples ever added, per bone
         self._bone_of = self._index.bone.tolist()
         self._row_start = np.arange(n_bones)[:, None] * self.window  # in _buf.ravel()
+        self._pairs = np.ascontiguousarray(self._index.pairs[:, 0, :], dtype=np.int64)
+        self._real = np.ascontiguousarray(self._index.real[:, 0, :])
 
     def add(self, keypoints_m: NDArray[np.floating]) -> None:
         """Add the bone lengths of one skeleton (K, 3) (m) to the windows."""
@@ -314,23 +317,14 @@ class HeightEstimator:
         kp = np.asarray(keypoints_m, dtype=float)
         if kp.ndim != 3 or kp.shape[1:] != (len(self.layout), 3):
             raise ModelError(f"keypoints of shape {kp.shape} do not fit (D, {len(self.layout)}, 3)")
-        ix, w = self._index, self.window
+        ix = self._index
         if not ix.names:
             return
-        d = ix.lengths(kp)  # (D, M)
-        n_pairs = d.shape[1]
-        # Bone-major: row b lists bone b's measurements in stream order (skeleton, pair).
-        at = ix.pairs + np.arange(0, d.size, n_pairs)[:, None]  # (B, D, P) into d.ravel()
-        seq = d.ravel()[at]
-        ok = np.isfinite(seq) & ix.real
-        seq, ok = seq.reshape(len(at), -1), ok.reshape(len(at), -1)
-        rank = ok.cumsum(axis=1)  # 1-based rank of each finite sample in its row
-        before = np.array(self._count, dtype=np.intp)
-        t = rank + (before - 1)[:, None]  # its sample number in the bone's stream
-        count = before + rank[:, -1] if rank.size else before
-        if seq.shape[1] > w:  # a sample the same batch overwrites is not written
-            ok &= t >= (count - w)[:, None]
-        self._buf.reshape(-1)[(t % w + self._row_start)[ok]] = seq[ok]
+        count = np.array(self._count, dtype=np.int64)
+        ring_append(
+            self._buf, count, np.ascontiguousarray(ix.lengths(kp)),
+            self._pairs, self._real,
+        )  # fmt: skip  # compiled: the samples in stream order into each bone's ring
         self._count = count.tolist()
 
     def samples(self, bone: str) -> NDArray[np.float64]:

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["fk_kernel"]
+__all__ = ["fk_kernel", "ring_append"]
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -128,3 +128,24 @@ def fk_kernel(
                     jac[b, i, 0, v] = ay * dz - az * dy
                     jac[b, i, 1, v] = az * dx - ax * dz
                     jac[b, i, 2, v] = ax * dy - ay * dx
+
+
+@numba.njit(cache=True)
+def ring_append(
+    buf: NDArray[np.float64],  # (nb, window) one ring buffer per bone, written in place
+    count: NDArray[np.int64],  # (nb,) samples each bone has had, updated in place
+    lengths: NDArray[np.float64],  # (D, M) measured pair lengths of D skeletons (NaN: none)
+    pairs: NDArray[np.int64],  # (nb, P) the pairs of each bone, padded
+    real: NDArray[np.bool_],  # (nb, P) which entries of ``pairs`` are real
+) -> None:  # pragma: no cover - compiled
+    """Append, skeleton by skeleton and pair by pair, every finite length to its bone's
+    ring buffer (the last ``window`` samples of each bone are kept)."""
+    w = buf.shape[1]
+    for d in range(lengths.shape[0]):
+        for b in range(pairs.shape[0]):
+            for p in range(pairs.shape[1]):
+                if real[b, p]:
+                    v = lengths[d, pairs[b, p]]
+                    if np.isfinite(v):
+                        buf[b, count[b] % w] = v
+                        count[b] += 1

@@ -41,6 +41,7 @@ class Track:
     status: TrackStatus = TrackStatus.TENTATIVE
     hits: int = 1
     scale_version: tuple[float, ...] = ()
+    rescaled_at: int = -1  # hits at the last stature update
     seen_by: set[str] = field(default_factory=set)  # devices that detected it while tentative
     support: int = 0  # detections while tentative
     contradictions: int = 0  # ticks a device that should have seen it did not

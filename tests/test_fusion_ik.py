@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
+import cometh.fusion.ik as ik_module
 from cometh.fusion.ik import build_qp, solve_box_qp, solve_ik, solve_ik_batch, step_bounds
+from cometh.fusion.kernels.fit import FIT_QP_FAILED
 from cometh.model import BodyModel
+from cometh.model.batch import fk_batch
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -144,3 +147,63 @@ def test_both_qp_solvers_give_the_same_fit() -> None:
         for s in ("active-set", "daqp")
     ]
     np.testing.assert_allclose(fits[0].q, fits[1].q, atol=1e-9)
+
+
+def _batch_problem(seed: int) -> tuple[list[BodyModel], np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    bodies = [BodyModel(h) for h in (1.6, 1.7, 1.8, 1.9)]
+    q0 = np.stack([b.configuration(position_m=[i, 0.0, 0.95]) for i, b in enumerate(bodies)])
+    ls = bodies[0].landmark_set("body12")
+    targets, weights = [], []
+    for b, q in zip(bodies, q0, strict=True):
+        moved = q.copy()
+        moved[7:] += rng.normal(0, 0.2, len(moved) - 7)
+        targets.append(b.landmarks(moved, ls) + rng.normal(0, 0.02, (12, 3)))
+        weights.append(np.where(rng.random(12) < 0.25, 0.0, rng.uniform(100, 5000, 12)))
+    return bodies, q0, np.stack(targets), np.stack(weights)
+
+
+@pytest.mark.parametrize(
+    ("seed", "prior", "dt", "cap"),
+    [(0, 0.0, True, 100), (1, 0.0, False, 100), (2, 5.0, True, 100), (3, 0.0, True, 1)],
+)
+def test_compiled_fit_equals_the_python_loop(seed: int, prior: float, dt: bool, cap: int) -> None:
+    """The one-call kernel (``ik_fit``) against the loop over batched kernels."""
+    bodies, q0, targets, weights = _batch_problem(seed)
+    ls = bodies[0].landmark_set("body12")
+    dt_s = np.array([0.033, 0.05, 0.1, 0.02]) if dt else None
+    kw = dict(damping=1.0, prior=prior, gamma=1.0, velocity_scale=2.0, max_iterations=cap,
+              tolerance_m=1e-3, model_stop=True)  # fmt: skip
+    fast = solve_ik_batch(bodies, q0, ls, targets, weights, dt_s=dt_s, **kw)  # type: ignore[arg-type]
+    kin = fk_batch(bodies, q0, ls, jacobians=True)
+    placed = np.stack([b.placements_m for b in bodies])
+    ref = ik_module._fit_loop(bodies, q0, ls, targets, weights, dt_s, kin, None, placed,
+                              "active-set", *kw.values())  # type: ignore[arg-type]  # fmt: skip
+    for name in ("q", "residual", "initial_residual", "information", "positions_m"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), rtol=1e-12, atol=1e-12)
+    for name in ("iterations", "converged", "active"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name))
+    assert (fast.iterations <= cap).all()
+
+
+def test_a_body_whose_qp_fails_is_refitted_by_the_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A body the kernel hands back (its QP unsolved) gets the DAQP path's fit; the others
+    keep the kernel's."""
+    bodies, q0, targets, weights = _batch_problem(5)
+    ls = bodies[0].landmark_set("body12")
+    dt_s = np.full(4, 0.05)
+    expected = solve_ik_batch(bodies, q0, ls, targets, weights, dt_s=dt_s, solver="daqp")
+    real = ik_module.ik_fit
+
+    def fail_body_two(q: np.ndarray, *args: object) -> None:
+        q_in = q.copy()
+        real(q, *args)
+        q[2] = q_in[2]  # as the kernel leaves a failed body
+        status = args[-1]
+        assert isinstance(status, np.ndarray)
+        status[2] = FIT_QP_FAILED
+
+    monkeypatch.setattr(ik_module, "ik_fit", fail_body_two)
+    got = solve_ik_batch(bodies, q0, ls, targets, weights, dt_s=dt_s)
+    np.testing.assert_allclose(got.q, expected.q, atol=1e-9)
+    np.testing.assert_array_equal(got.iterations, expected.iterations)

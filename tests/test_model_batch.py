@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cometh.errors import ModelError
 from cometh.model import BodyModel
-from cometh.model.batch import fk_batch, fk_batch_pinocchio, integrate_batch
+from cometh.model.batch import difference_batch, fk_batch, fk_batch_pinocchio, integrate_batch
 
 
 def _bodies() -> list[BodyModel]:
@@ -83,3 +86,49 @@ def test_shapes_are_checked_and_empty_batches_work() -> None:
         fk_batch([body], bad, lset)
     empty = fk_batch([], np.zeros((0, body.nq)), lset, jacobians=True)
     assert empty.positions_m.shape == (0, 12, 3)
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-5, 3e-3, 1e-2, 0.1, 1.0, 3.0])
+def test_integrate_and_difference_match_pinocchio(scale: float) -> None:
+    """Every step size, through the series (θ < 10⁻²) and closed forms and beyond θ = π."""
+    bodies = _bodies()
+    rng = np.random.default_rng(11)
+    for seed in range(5):
+        qs = _configurations(bodies, seed)
+        dq = rng.normal(size=(len(bodies), bodies[0].nv)) * scale
+        q1 = integrate_batch(bodies, qs, dq)
+        ref = np.stack([pin.integrate(b.model, qs[i], dq[i]) for i, b in enumerate(bodies)])
+        np.testing.assert_allclose(q1, ref, rtol=0, atol=1e-13)
+        back = difference_batch(bodies, qs, q1)
+        ref_back = np.stack([pin.difference(b.model, qs[i], q1[i]) for i, b in enumerate(bodies)])
+        np.testing.assert_allclose(back, ref_back, rtol=0, atol=1e-12)
+        short = np.linalg.norm(dq[:, 3:6], axis=1) < 3.0  # below π: q ⊕ v ⊖ q = v
+        np.testing.assert_allclose(back[short], dq[short], rtol=0, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-1.5, 1.5), min_size=6, max_size=6),
+    st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
+        lambda u: sum(x * x for x in u) > 1e-3
+    ),
+)
+def test_root_step_is_the_se3_exponential(v: list[float], quat: list[float]) -> None:
+    """The root moves as M₁ = M₀ exp(v): checked against Pinocchio's exp6 and SE(3)
+    product, with the quaternion unit and on q₀'s side (q₀ · q₁ ≥ 0)."""
+    body = BodyModel()
+    q = body.neutral()
+    q[:3] = [0.3, -1.2, 0.9]
+    q[3:7] = np.asarray(quat) / np.linalg.norm(quat)
+    dq = np.zeros(body.nv)
+    dq[:6] = v
+    q1 = integrate_batch([body], q[None], dq[None])[0]
+    M0 = pin.XYZQUATToSE3(q[:7])
+    M1 = M0 * pin.exp6(pin.Motion(np.asarray(v)))
+    np.testing.assert_allclose(q1[:3], M1.translation, atol=1e-12)
+    np.testing.assert_allclose(pin.XYZQUATToSE3(q1[:7]).rotation, M1.rotation, atol=1e-12)
+    assert abs(np.linalg.norm(q1[3:7]) - 1.0) < 1e-14
+    assert np.dot(q1[3:7], q[3:7]) >= -1e-12
+    np.testing.assert_array_equal(q1[7:], q[7:])
+    back = difference_batch([body], q[None], q1[None])[0]
+    np.testing.assert_allclose(back[:6], pin.log6(M0.actInv(M1)).vector, atol=1e-11)

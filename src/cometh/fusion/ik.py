@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from cometh.errors import ConfigError
 from cometh.fusion.boxqp import solve_box_qp_batch
 from cometh.fusion.kernels import ik_progress, information, qp_terms, step_box, step_fit
+from cometh.fusion.kernels.fit import FIT_DONE, ik_fit
 from cometh.fusion.qp import (
     QPBatch,
     QPProblem,
@@ -164,13 +165,111 @@ def solve_ik_batch(
     """
     n_b = len(models)
     q = np.array(q0, dtype=float).reshape(n_b, -1)
-    T = np.asarray(targets_m, dtype=float)
-    w = np.asarray(weights, dtype=float)
-    wsum = np.maximum(w.sum(axis=1), 1e-300)
+    T = np.ascontiguousarray(targets_m, dtype=float)
+    w = np.ascontiguousarray(weights, dtype=float)
     kin = start if start is not None else fk_batch(models, q, landmarks, jacobians=True)
     if kin.jacobians is None:
         kin = fk_batch(models, q, landmarks, jacobians=True)
     assert kin.jacobians is not None
+    dt = None if dt_s is None else np.asarray(dt_s, dtype=float).reshape(n_b)
+    placed = placements_m
+    if placed is None and n_b:
+        placed = np.stack([m.placements_m for m in models])
+    if solver not in QP_SOLVERS:
+        raise ConfigError(f"unknown QP solver {solver!r}; solvers: {', '.join(QP_SOLVERS)}")
+    args = (damping, prior, gamma, velocity_scale, max_iterations, tolerance_m, model_stop)
+    if solver == "daqp" or not n_b:
+        return _fit_loop(models, q, landmarks, T, w, dt, kin, warm, placed, solver, *args)
+    assert placed is not None
+    res = _fit_compiled(models[0], q, landmarks, T, w, dt, kin, warm, placed, *args)
+    failed = np.flatnonzero((res.status != FIT_DONE) | ~np.isfinite(res.fit.q).all(axis=1))
+    if failed.size:  # the few QPs the active-set iteration hands over: DAQP, on their own
+        ref = _fit_loop(
+            [models[i] for i in failed.tolist()], q[failed], landmarks, T[failed], w[failed],
+            None if dt is None else dt[failed],
+            KinematicsBatch(kin.positions_m[failed], kin.jacobians[failed]),
+            None if warm is None else np.asarray(warm)[failed], placed[failed], solver, *args,
+        )  # fmt: skip
+        for name in ("q", "iterations", "residual", "initial_residual", "converged", "active",
+                     "information", "positions_m"):  # fmt: skip
+            getattr(res.fit, name)[failed] = getattr(ref, name)
+    return res.fit
+
+
+@dataclass(frozen=True)
+class _Compiled:
+    fit: IKBatchResult
+    status: NDArray[np.int64]
+
+
+def _fit_compiled(
+    limits: BodyModel,
+    q: NDArray[np.float64],
+    landmarks: LandmarkSet,
+    T: NDArray[np.float64],
+    w: NDArray[np.float64],
+    dt: NDArray[np.float64] | None,
+    kin: KinematicsBatch,
+    warm: NDArray[np.int8] | None,
+    placed: NDArray[np.float64],
+    damping: float,
+    prior: float,
+    gamma: float,
+    velocity_scale: float,
+    max_iterations: int,
+    tolerance_m: float,
+    model_stop: bool,
+) -> _Compiled:
+    """The whole fit in one call of :func:`cometh.fusion.kernels.fit.ik_fit`."""
+    assert kin.jacobians is not None
+    n_b, nv = q.shape[0], limits.nv
+    pos = np.array(kin.positions_m, dtype=float)
+    J = np.array(kin.jacobians, dtype=float)
+    active = np.zeros((n_b, nv), dtype=np.int8) if warm is None else np.array(warm, np.int8)
+    iters, status = np.zeros(n_b, dtype=np.int64), np.zeros(n_b, dtype=np.int64)
+    fit, start_cost = np.empty(n_b), np.empty(n_b)
+    converged, info = np.zeros(n_b, dtype=bool), np.empty((n_b, nv))
+    tree = limits.tree
+    ik_fit(
+        q, T, w, np.zeros(0) if dt is None else np.ascontiguousarray(dt),
+        (limits.lower_rad, limits.upper_rad, limits.velocity_lower, limits.velocity_upper),
+        np.array([damping, prior, gamma, velocity_scale, tolerance_m]), int(max_iterations),
+        bool(model_stop),
+        (tree.parents, tree.free, tree.axes, tree.rot0, tree.idx_q, tree.idx_v),
+        np.ascontiguousarray(placed),
+        (np.asarray(landmarks.parent_joints, dtype=np.int64),
+         (limits.model.njoints + landmarks.index).astype(np.int64), landmarks.chain_ptr,
+         landmarks.chain, landmarks.cols_ptr, landmarks.cols),
+        pos, J, active, iters, fit, start_cost, converged, info, status,
+    )  # fmt: skip
+    return _Compiled(IKBatchResult(q, iters, fit, start_cost, converged, active, info, pos), status)
+
+
+def _fit_loop(
+    models: Sequence[BodyModel],
+    q: NDArray[np.float64],
+    landmarks: LandmarkSet,
+    T: NDArray[np.float64],
+    w: NDArray[np.float64],
+    dt: NDArray[np.float64] | None,
+    kin: KinematicsBatch,
+    warm: NDArray[np.int8] | None,
+    placed: NDArray[np.float64] | None,
+    solver: str,
+    damping: float,
+    prior: float,
+    gamma: float,
+    velocity_scale: float,
+    max_iterations: int,
+    tolerance_m: float,
+    model_stop: bool,
+) -> IKBatchResult:
+    """The fit as a Python loop over batched kernels, the QPs by :func:`solve_qp_batch`
+    (the ``"daqp"`` path, and the fallback of the compiled one)."""
+    n_b = len(models)
+    q = q.copy()
+    assert kin.jacobians is not None
+    wsum = np.maximum(w.sum(axis=1), 1e-300)
     pos, J = kin.positions_m.copy(), kin.jacobians.copy()
     nv = J.shape[-1]
     r = T - pos
@@ -180,15 +279,11 @@ def solve_ik_batch(
     active = np.zeros((n_b, nv), dtype=np.int8) if warm is None else warm.astype(np.int8)
     iters = np.zeros(n_b, dtype=np.int64)
     converged = np.zeros(n_b, dtype=bool)
-    dt = None if dt_s is None else np.asarray(dt_s, dtype=float).reshape(n_b)
     exact_ok = model_stop and dt is not None
     live = np.arange(n_b)
     cols_ptr, cols = landmarks.cols_ptr, landmarks.cols  # the DOFs moving each landmark
     limits = models[0] if n_b else None
     no_dt = np.zeros(0)
-    placed = placements_m
-    if placed is None and n_b:
-        placed = np.stack([m.placements_m for m in models])
     while live.size and limits is not None and iters[live[0]] < max_iterations:
         every = live.size == n_b  # views, not copies, while no body has stopped
         sel: slice | NDArray[np.intp] = slice(None) if every else live

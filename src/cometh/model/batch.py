@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from cometh.errors import ModelError
 from cometh.model.body import _SKEW_AT, _SKEW_FROM, _SKEW_SIGN, BodyModel, LandmarkSet
-from cometh.model.kernels import fk_kernel
+from cometh.model.kernels import difference_kernel, fk_kernel, integrate_kernel
 
 __all__ = [
     "KinematicsBatch",
@@ -127,23 +127,27 @@ def fk_batch_pinocchio(
 def integrate_batch(
     models: Sequence[BodyModel], qs: NDArray[np.floating], dqs: NDArray[np.floating]
 ) -> NDArray[np.float64]:
-    """``q_b ⊕ dq_b`` for every body: (B, nq) from (B, nq) and (B, nv)."""
-    q = np.asarray(qs, dtype=float)
-    dq = np.asarray(dqs, dtype=float)
+    """``q_b ⊕ dq_b`` for every body (``pinocchio.integrate``, compiled:
+    :func:`cometh.model.kernels.integrate_kernel`): (B, nq) from (B, nq) and (B, nv)."""
+    q = np.ascontiguousarray(qs, dtype=float)
     out = np.empty_like(q)
-    for b, body in enumerate(models):
-        out[b] = pin.integrate(body.model, q[b], dq[b])
+    if models:
+        tree = models[0].tree
+        integrate_kernel(q, np.ascontiguousarray(dqs, dtype=float), tree.free, tree.idx_q,
+                         tree.idx_v, out)  # fmt: skip
     return out
 
 
 def difference_batch(
     models: Sequence[BodyModel], q0: NDArray[np.floating], q1: NDArray[np.floating]
 ) -> NDArray[np.float64]:
-    """``q1_b ⊖ q0_b`` for every body: (B, nv) from two (B, nq)."""
-    a = np.asarray(q0, dtype=float)
-    b = np.asarray(q1, dtype=float)
+    """``q1_b ⊖ q0_b`` for every body (``pinocchio.difference``, compiled:
+    :func:`cometh.model.kernels.difference_kernel`): (B, nv) from two (B, nq)."""
     nv = models[0].nv if models else 0
     out = np.empty((len(models), nv))
-    for i, body in enumerate(models):
-        out[i] = pin.difference(body.model, a[i], b[i])
+    if models:
+        tree = models[0].tree
+        difference_kernel(np.ascontiguousarray(q0, dtype=float),
+                          np.ascontiguousarray(q1, dtype=float), tree.free, tree.idx_q,
+                          tree.idx_v, out)  # fmt: skip
     return out

@@ -16,6 +16,15 @@ A landmark fixed at offset ``c`` in joint j's frame is at ``p = o_j + R_j c``; i
 Jacobian column for an ancestor revolute joint k is ``(R_k u_k) × (p − o_k)``, and for the
 free flyer (tangent = linear and angular velocity in the pelvis frame) ``R_k e_i`` and
 ``(R_k e_i) × (p − o_k)``, i = x, y, z — Pinocchio's conventions.
+
+:func:`integrate_kernel` and :func:`difference_kernel` are the configuration space's
+``q ⊕ v`` and ``q₁ ⊖ q₀`` (``pinocchio.integrate`` / ``difference``): a revolute
+coordinate adds, a free flyer moves on SE(3) in its own frame, ``M₁ = M₀ exp(v)`` and
+``v = log(M₀⁻¹ M₁)`` (Sola, Deray & Atchuthan 2018, "A micro Lie theory for state
+estimation in robotics", arXiv:1812.01537, eqs. 156-174). With θ = ‖ω‖ and
+``V(ω) = I + (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²``, ``exp(ν, ω) =
+(Exp(ω), V(ω) ν)``, and ``V(ω)⁻¹ = I − ½[ω]× + (1/θ²)(1 − θ sin θ / (2(1 − cos θ)))
+[ω]×²``; below θ = 10⁻² the coefficients are their Taylor series (error < 10⁻¹⁶).
 """
 
 from __future__ import annotations
@@ -24,7 +33,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["fk_kernel", "ring_append"]
+__all__ = ["difference_kernel", "fk_kernel", "integrate_kernel", "ring_append"]
+
+_SMALL = 1e-2  # below this angle (rad), series replace the closed forms
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -149,3 +160,134 @@ def ring_append(
                     if np.isfinite(v):
                         buf[b, count[b] % w] = v
                         count[b] += 1
+
+
+@numba.njit(cache=True, inline="always")
+def _rotate(
+    x: float, y: float, z: float, w: float, u: NDArray[np.float64], out: NDArray[np.float64]
+) -> None:  # pragma: no cover - compiled
+    """out = R(x, y, z, w) u, with R the rotation matrix of the quaternion as the FK
+    kernel (and Eigen) form it (exact for a unit quaternion)."""
+    a, b, c = u[0], u[1], u[2]
+    out[0] = (1.0 - 2.0 * (y * y + z * z)) * a + 2.0 * (x * y - z * w) * b
+    out[0] += 2.0 * (x * z + y * w) * c
+    out[1] = 2.0 * (x * y + z * w) * a + (1.0 - 2.0 * (x * x + z * z)) * b
+    out[1] += 2.0 * (y * z - x * w) * c
+    out[2] = 2.0 * (x * z - y * w) * a + 2.0 * (y * z + x * w) * b
+    out[2] += (1.0 - 2.0 * (x * x + y * y)) * c
+
+
+@numba.njit(cache=True, inline="always")
+def _skew2(
+    wx: float,
+    wy: float,
+    wz: float,
+    a: float,
+    b: float,
+    u: NDArray[np.float64],
+    o: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """o = (I + a[ω]× + b[ω]×²) u."""
+    cx = wy * u[2] - wz * u[1]  # ω × u
+    cy = wz * u[0] - wx * u[2]
+    cz = wx * u[1] - wy * u[0]
+    o[0] = u[0] + a * cx + b * (wy * cz - wz * cy)
+    o[1] = u[1] + a * cy + b * (wz * cx - wx * cz)
+    o[2] = u[2] + a * cz + b * (wx * cy - wy * cx)
+
+
+@numba.njit(cache=True)
+def integrate_kernel(
+    q: NDArray[np.float64],  # (B, nq)
+    v: NDArray[np.float64],  # (B, nv) tangent steps
+    free: NDArray[np.bool_],  # (nj,) free-flyer joints (joint 0, the world, is skipped)
+    idx_q: NDArray[np.int64],  # (nj,)
+    idx_v: NDArray[np.int64],  # (nj,)
+    out: NDArray[np.float64],  # out (B, nq): q ⊕ v (may be ``q`` itself)
+) -> None:  # pragma: no cover - compiled
+    """``q ⊕ v`` of every body (``pinocchio.integrate``); quaternions are renormalised."""
+    u = np.empty(3)
+    d = np.empty(3)
+    for b in range(q.shape[0]):
+        for j in range(1, free.shape[0]):
+            i, k = idx_q[j], idx_v[j]
+            if not free[j]:
+                out[b, i] = q[b, i] + v[b, k]
+                continue
+            wx, wy, wz = v[b, k + 3], v[b, k + 4], v[b, k + 5]
+            t2 = wx * wx + wy * wy + wz * wz
+            th = np.sqrt(t2)
+            if th < _SMALL:
+                a = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+                c = 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
+                s = 0.5 - t2 / 48.0 + t2 * t2 / 3840.0  # sin(θ/2)/θ
+            else:
+                a = (1.0 - np.cos(th)) / t2
+                c = (th - np.sin(th)) / (t2 * th)
+                s = np.sin(0.5 * th) / th
+            u[0], u[1], u[2] = v[b, k], v[b, k + 1], v[b, k + 2]
+            _skew2(wx, wy, wz, a, c, u, d)  # V(ω) ν
+            x0, y0, z0, w0 = q[b, i + 3], q[b, i + 4], q[b, i + 5], q[b, i + 6]
+            _rotate(x0, y0, z0, w0, d, u)  # R₀ V(ω) ν
+            ex, ey, ez, ew = wx * s, wy * s, wz * s, np.cos(0.5 * th)  # Exp(ω)
+            x1 = w0 * ex + ew * x0 + (y0 * ez - z0 * ey)  # q₀ ⊗ Exp(ω)
+            y1 = w0 * ey + ew * y0 + (z0 * ex - x0 * ez)
+            z1 = w0 * ez + ew * z0 + (x0 * ey - y0 * ex)
+            w1 = w0 * ew - (x0 * ex + y0 * ey + z0 * ez)
+            n = 1.0 / np.sqrt(x1 * x1 + y1 * y1 + z1 * z1 + w1 * w1)
+            if ew < 0.0:  # as Pinocchio: the sign nearer q₀ (θ > π)
+                n = -n
+            for r in range(3):
+                out[b, i + r] = q[b, i + r] + u[r]
+            out[b, i + 3], out[b, i + 4], out[b, i + 5], out[b, i + 6] = (
+                x1 * n, y1 * n, z1 * n, w1 * n
+            )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def difference_kernel(
+    q0: NDArray[np.float64],  # (B, nq)
+    q1: NDArray[np.float64],  # (B, nq)
+    free: NDArray[np.bool_],  # (nj,)
+    idx_q: NDArray[np.int64],  # (nj,)
+    idx_v: NDArray[np.int64],  # (nj,)
+    out: NDArray[np.float64],  # out (B, nv): q₁ ⊖ q₀
+) -> None:  # pragma: no cover - compiled
+    """``q₁ ⊖ q₀`` of every body (``pinocchio.difference``): the v with q₀ ⊕ v = q₁."""
+    u = np.empty(3)
+    d = np.empty(3)
+    for b in range(q0.shape[0]):
+        for j in range(1, free.shape[0]):
+            i, k = idx_q[j], idx_v[j]
+            if not free[j]:
+                out[b, k] = q1[b, i] - q0[b, i]
+                continue
+            x0, y0, z0, w0 = q0[b, i + 3], q0[b, i + 4], q0[b, i + 5], q0[b, i + 6]
+            x1, y1, z1, w1 = q1[b, i + 3], q1[b, i + 4], q1[b, i + 5], q1[b, i + 6]
+            n0 = 1.0 / (x0 * x0 + y0 * y0 + z0 * z0 + w0 * w0)  # q₀⁻¹ = conj(q₀)/‖q₀‖²
+            cx, cy, cz, cw = -x0 * n0, -y0 * n0, -z0 * n0, w0 * n0
+            rx = cw * x1 + w1 * cx + (cy * z1 - cz * y1)  # q₀⁻¹ ⊗ q₁
+            ry = cw * y1 + w1 * cy + (cz * x1 - cx * z1)
+            rz = cw * z1 + w1 * cz + (cx * y1 - cy * x1)
+            rw = cw * w1 - (cx * x1 + cy * y1 + cz * z1)
+            if rw < 0.0:  # the shorter way round: θ ≤ π
+                rx, ry, rz, rw = -rx, -ry, -rz, -rw
+            sn = np.sqrt(rx * rx + ry * ry + rz * rz)
+            if sn < 1e-12:
+                f = 2.0 / rw
+            else:
+                f = 2.0 * np.arctan2(sn, rw) / sn
+            wx, wy, wz = rx * f, ry * f, rz * f  # Log of the relative rotation
+            t2 = wx * wx + wy * wy + wz * wz
+            th = np.sqrt(t2)
+            if th < _SMALL:
+                c = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
+            else:
+                c = (1.0 - th * np.sin(th) / (2.0 * (1.0 - np.cos(th)))) / t2
+            for r in range(3):
+                d[r] = q1[b, i + r] - q0[b, i + r]
+            _rotate(-x0, -y0, -z0, w0, d, u)  # R₀ᵀ (t₁ − t₀)
+            _skew2(wx, wy, wz, -0.5, c, u, d)  # V(ω)⁻¹ of it
+            for r in range(3):
+                out[b, k + r] = d[r]
+            out[b, k + 3], out[b, k + 4], out[b, k + 5] = wx, wy, wz

@@ -248,7 +248,7 @@ def test_single_pivots_break_a_block_pivoting_cycle(monkeypatch: pytest.MonkeyPa
     res = solve_box_qp_one(H, g, -w, w)
     assert not res.fallback[0]
     np.testing.assert_allclose(res.x[0], daqp_x(H, g, -w, w), rtol=0, atol=1e-12)
-    monkeypatch.setattr(boxqp, "_BLOCK_TRIES", 10**6)
+    monkeypatch.setattr(boxqp, "BLOCK_TRIES", 10**6)
     cycling = solve_box_qp_one(H, g, -w, w, max_iterations=60)
     assert cycling.fallback[0]
     np.testing.assert_allclose(cycling.x, res.x, rtol=0, atol=1e-12)
@@ -315,3 +315,111 @@ def test_other_layouts_and_dtypes_give_the_same_result() -> None:
     f32 = solve_box_qp_batch(H.astype(np.float32), g.astype(np.float32), lo, up)
     assert f32.x.dtype == np.float64
     assert_kkt(f32, H.astype(np.float32).astype(np.float64), g.astype(np.float32), lo, up)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 5, 8, 13, 22, 37])
+def test_cholesky_kernel_factors_and_forward_substitutes(m: int) -> None:
+    """The Crout kernel (four rows at a time, with remainders) gives numpy's factor, and on
+    the extra row m the forward substitution L⁻¹c; it rejects indefinite and NaN blocks."""
+    rng = np.random.default_rng(m)
+    M = rng.standard_normal((m, m))
+    H = M @ M.T + 0.1 * np.eye(m)
+    c = rng.standard_normal(m)
+    L = np.full((m + 1, m + 2), 7.0)  # wider than m, with garbage above the diagonal
+    L[:m, :m] = np.tril(H) + np.triu(np.full((m, m), 7.0), 1)
+    L[m, :m] = c
+    d = np.zeros(m + 2)
+    assert boxqp._cholesky(L, d, m)
+    ref = np.linalg.cholesky(H)
+    np.testing.assert_allclose(np.tril(L[:m, :m]), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_allclose(d[:m], 1.0 / np.diag(ref), rtol=1e-13)
+    np.testing.assert_allclose(L[m, :m], np.linalg.solve(ref, c), rtol=1e-10, atol=1e-12)
+    for bad in (-1.0, np.nan):
+        L[:m, :m] = np.tril(H)
+        L[m - 1, m - 1] = bad
+        assert not boxqp._cholesky(L, d, m)
+
+
+def test_all_none_and_many_variables_pinned() -> None:
+    rng = np.random.default_rng(8)
+    H, g, lo, up = ik_problems(rng, B=3)
+    n = g.shape[1]
+    lo[0], up[0] = 0.0, 0.0  # all pinned: x = 0, no free block at all
+    lo[1], up[1] = -np.inf, np.inf  # nothing can be fixed
+    many = rng.choice(n, 40, replace=False)  # 40 of 49 pinned, some off zero
+    lo[2, many] = up[2, many] = rng.uniform(-0.1, 0.1, 40)
+    res = solve_box_qp_batch(H, g, lo, up)
+    assert not res.fallback.any()
+    assert np.all(res.iterations == [1, 1, res.iterations[2]])
+    np.testing.assert_array_equal(res.x[0], 0.0)
+    r0 = H[0] @ res.x[0] + g[0]
+    np.testing.assert_array_equal(res.active[0], np.where(r0 >= 0, -1, 1))
+    np.testing.assert_allclose(res.x[1], np.linalg.solve(H[1], -g[1]), rtol=0, atol=1e-12)
+    assert np.all(res.active[1] == 0)
+    np.testing.assert_array_equal(res.x[2, many], lo[2, many])
+    assert_kkt(res, H, g, lo, up, tol=1e-12)
+    for b in range(3):
+        np.testing.assert_allclose(res.x[b], bvls_x(H[b], g[b], lo[b], up[b]), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("where", ["H", "g", "lower", "upper"])
+def test_nan_problem_falls_back_alone(where: str) -> None:
+    """A NaN anywhere in one problem sends that problem (only) to the fallback, without a
+    crash or an endless loop; the others are solved as usual."""
+    rng = np.random.default_rng(9)
+    H, g, lo, up = ik_problems(rng, B=3, n=12)
+    ref = solve_box_qp_batch(H, g, lo, up)
+    arrays = {"H": H, "g": g, "lower": lo, "upper": up}
+    bad = {k: v.copy() for k, v in arrays.items()}
+    bad[where][1].flat[5] = np.nan
+    res = solve_box_qp_batch(bad["H"], bad["g"], bad["lower"], bad["upper"])
+    np.testing.assert_array_equal(res.fallback, [False, True, False])
+    assert np.all(res.iterations <= 20)
+    for b in (0, 2):
+        np.testing.assert_array_equal(res.x[b], ref.x[b])
+        np.testing.assert_array_equal(res.active[b], ref.active[b])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_ill_conditioned_problems(seed: int) -> None:
+    """Eigenvalues spread over 1e-2 … 1e6 (condition numbers ~1e8, beyond the fuser's
+    ~1e6), unconstrained minimisers partly outside the box: solved without the fallback,
+    to the accuracy the conditioning allows (x to ~cond·ε, the KKT residuals to 1e-9)."""
+    rng = np.random.default_rng(seed)
+    B, n = 4, 30
+    Q = np.linalg.qr(rng.standard_normal((B, n, n)))[0]
+    H = np.einsum("bij,bj,bkj->bik", Q, 10.0 ** rng.uniform(-2, 6, (B, n)), Q)
+    H = 0.5 * (H + H.transpose(0, 2, 1))
+    g = -np.einsum("bij,bj->bi", H, rng.standard_normal((B, n)) * 0.5)
+    lo, up = -np.ones((B, n)), np.ones((B, n))
+    res = solve_box_qp_batch(H, g, lo, up)
+    assert not res.fallback.any()
+    assert (res.active != 0).any()
+    assert_kkt(res, H, g, lo, up)
+    for b in range(B):
+        np.testing.assert_allclose(res.x[b], daqp_x(H[b], g[b], lo[b], up[b]), rtol=0, atol=1e-6)
+
+
+def test_compiled_callers_kernel_and_aliased_warm_start() -> None:
+    """``active_set_kernel`` (for compiled callers) gives the batch solver's answer, and
+    accepts its active-set output as its own warm start."""
+    rng = np.random.default_rng(10)
+    H, g, lo, up = ik_problems(rng, B=3)
+    ref = solve_box_qp_batch(H, g, lo, up)
+    warm = np.zeros(g.shape, dtype=np.int8)
+    args = (H, g, lo, up, warm, 20, boxqp.BLOCK_TRIES, boxqp.EXCHANGE_TOL, boxqp.KKT_TOL)
+    x, active = np.empty_like(g), np.empty(g.shape, dtype=np.int8)
+    iterations, failed = np.empty(3, dtype=np.int64), np.empty(3, dtype=np.bool_)
+    assert boxqp.active_set_kernel(*args, x, active, iterations, failed) == 0
+    assert not failed.any()
+    np.testing.assert_array_equal(x, ref.x)
+    np.testing.assert_array_equal(active, ref.active)
+    np.testing.assert_array_equal(iterations, ref.iterations)
+    g2 = g * 1.01
+    A = ref.active.copy()
+    out = (np.empty_like(g), A, np.empty(3, dtype=np.int64), np.empty(3, dtype=np.bool_))
+    assert boxqp.active_set_kernel(H, g2, lo, up, A, *args[5:], *out) == 0
+    again = solve_box_qp_batch(H, g2, lo, up, warm=ref.active)
+    np.testing.assert_array_equal(out[0], again.x)
+    np.testing.assert_array_equal(A, again.active)
+    np.testing.assert_array_equal(out[2], again.iterations)

@@ -26,15 +26,24 @@ within 1e-9·(1 + max|g|). Block exchanges may cycle, so, as in Júdice & Pires,
 number of infeasible variables has failed to drop below its best for three exchanges,
 only the highest-index one is exchanged (Murty's rule) until it does. Only the problems
 not yet converged are iterated. Infinite bounds are never fixed; a variable with
-lower == upper is always fixed. From the previous tick's active set, one or two solves
-usually suffice (cold, three to five on IK problems of n = 49).
+lower == upper is always fixed. From the exact active set one solve suffices; from the
+previous tick's, on the fuser's IK problems (n = 49), about six (cold, about six and a half).
 
-The whole iteration runs in one compiled (numba) kernel, looping over the problems and
-their iterations: the sets, the gather of the free block H_FF and of its right-hand side, a
-hand-written Cholesky factorisation H_FF = LLᵀ and the two triangular solves, the
-multipliers r_A (only the fixed rows of r are needed for the exchange), Murty's rule and the
-final KKT check (where r is computed in full), all in work arrays allocated once per call.
-On n = 49 every numpy or LAPACK call would cost more than the arithmetic itself.
+The iteration runs in one compiled (numba) kernel, looping over the problems and their
+solves, in work arrays allocated once per call, into outputs allocated by the caller
+(numba's boxing of returned arrays costs more than a small problem's arithmetic);
+:func:`active_set_kernel` is also called from compiled code (the IK fit of
+:mod:`cometh.fusion.kernels.fit`), with the tolerances :data:`EXCHANGE_TOL`, :data:`KKT_TOL`
+and :data:`BLOCK_TRIES`. Per solve: the gather
+of H_FF with its right-hand side (a dense product H_i·x, x_F = 0) as an extra row; one
+Crout sweep, four rows at a time, that factors H_FF = LLᵀ and, on the extra row, forward
+substitutes; the back substitution; the multipliers r_A as dense rows of Hx + g. On n = 49
+dense, vectorised loops beat index gathers, and the Crout order (independent sums) beats a
+row-by-row Cholesky (one dependent chain of inner products) by ~2x. A range-space (Schur
+complement) iteration on (H_NN⁻¹)_AA (Nocedal & Wright, "Numerical Optimization", 2nd ed.,
+§16.2–16.3), and reusing the leading rows of L across solves, were measured and not kept:
+on the fuser's problems (37 non-pinned variables, ~22 free, ~6 solves) forming H_NN⁻¹
+costs more than all the solves save, and the reusable rows are too few.
 
 A problem that does not converge within ``max_iterations`` solves, fails the KKT check or
 meets a singular system is re-solved, cold, with DAQP (primal tolerance tightened from its
@@ -51,11 +60,19 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["BoxQPBatch", "solve_box_qp_batch", "solve_box_qp_one"]
+__all__ = [
+    "BLOCK_TRIES",
+    "EXCHANGE_TOL",
+    "KKT_TOL",
+    "BoxQPBatch",
+    "active_set_kernel",
+    "solve_box_qp_batch",
+    "solve_box_qp_one",
+]
 
-_EXCHANGE_TOL = 1e-10  # relative tolerance of the set exchange (bounds and multipliers)
-_KKT_TOL = 1e-9  # relative tolerance of the final KKT check
-_BLOCK_TRIES = 3  # block exchanges allowed without progress before single pivots
+EXCHANGE_TOL = 1e-10  # relative tolerance of the set exchange (bounds and multipliers)
+KKT_TOL = 1e-9  # relative tolerance of the final KKT check
+BLOCK_TRIES = 3  # block exchanges allowed without progress before single pivots
 # DAQP's default primal_tol (1e-6, absolute) lets free variables overshoot a bound by up to
 # 1e-6, which is not exact on small boxes; 1e-12 makes its answer exact.
 _DAQP_PRIMAL_TOL = 1e-12
@@ -84,60 +101,54 @@ class BoxQPBatch:
 
 @numba.njit(cache=True, inline="always", fastmath=_FAST)
 def _dot(
-    a: NDArray[np.float64], b: NDArray[np.float64], m: int
+    a: NDArray[np.float64], b: NDArray[np.float64], s: int, m: int
 ) -> float:  # pragma: no cover - compiled
-    """a[:m]·b[:m], with four partial sums (independent chains, for the FPU's pipelines)."""
-    s0 = 0.0
-    s1 = 0.0
-    s2 = 0.0
-    s3 = 0.0
-    p = 0
-    while p + 4 <= m:
-        s0 += a[p] * b[p]
-        s1 += a[p + 1] * b[p + 1]
-        s2 += a[p + 2] * b[p + 2]
-        s3 += a[p + 3] * b[p + 3]
-        p += 4
-    while p < m:
-        s0 += a[p] * b[p]
-        p += 1
-    return (s0 + s1) + (s2 + s3)
+    """a[s:m]·b[s:m] (a plain loop, which LLVM vectorises thanks to "reassoc")."""
+    t = 0.0
+    for p in range(s, m):
+        t += a[p] * b[p]
+    return t
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def _cholesky(L: NDArray[np.float64], m: int) -> bool:  # pragma: no cover - compiled
-    """In place, H = LLᵀ of the lower triangle of L[:m, :m], row by row (left-looking, so
-    that every inner product runs over two contiguous rows); False if H is not positive
-    definite (a pivot ≤ 0 or NaN)."""
-    for i in range(m):
-        Li = L[i]
-        for j in range(i):
-            Lj = L[j]
-            Li[j] = (Li[j] - _dot(Li, Lj, j)) / Lj[j]
-        d = Li[i] - _dot(Li, Li, i)
-        if not d > 0.0:
+def _cholesky(
+    L: NDArray[np.float64], d: NDArray[np.float64], m: int
+) -> bool:  # pragma: no cover - compiled
+    """In place, H = LLᵀ of the lower triangle of L[:m, :m] and, in the same sweep, the
+    forward substitution y = L⁻¹c of the right-hand side c stored as row m (L[m, :m] ← y);
+    d[:m] ← 1 / diag(L). False if H is not positive definite (a pivot ≤ 0 or NaN). Column
+    by column (Crout), four rows at a time: the rows share the loads of L_j, and their four
+    sums are independent chains (which a row-by-row order would serialise)."""
+    for j in range(m):
+        Lj = L[j]
+        s = Lj[j] - _dot(Lj, Lj, 0, j)
+        if not s > 0.0:
             return False
-        Li[i] = np.sqrt(d)
+        s = np.sqrt(s)
+        Lj[j] = s
+        dj = 1.0 / s
+        d[j] = dj
+        i = j + 1
+        while i + 4 <= m + 1:
+            La, Lb, Lc, Ld = L[i], L[i + 1], L[i + 2], L[i + 3]
+            sa, sb, sc, sd = La[j], Lb[j], Lc[j], Ld[j]
+            for k in range(j):
+                v = Lj[k]
+                sa -= La[k] * v
+                sb -= Lb[k] * v
+                sc -= Lc[k] * v
+                sd -= Ld[k] * v
+            La[j], Lb[j], Lc[j], Ld[j] = sa * dj, sb * dj, sc * dj, sd * dj
+            i += 4
+        while i <= m:
+            Li = L[i]
+            Li[j] = (Li[j] - _dot(Li, Lj, 0, j)) * dj
+            i += 1
     return True
 
 
 @numba.njit(cache=True, fastmath=_FAST)
-def _cholesky_solve(
-    L: NDArray[np.float64], m: int, c: NDArray[np.float64]
-) -> None:  # pragma: no cover - compiled
-    """In place, c[:m] ← (LLᵀ)⁻¹ c[:m] with L from :func:`_cholesky`."""
-    for i in range(m):  # L y = c
-        c[i] = (c[i] - _dot(L[i], c, i)) / L[i, i]
-    for i in range(m - 1, -1, -1):  # Lᵀ x = y, by columns of Lᵀ (rows of L)
-        x = c[i] / L[i, i]
-        c[i] = x
-        Li = L[i]
-        for p in range(i):
-            c[p] -= Li[p] * x
-
-
-@numba.njit(cache=True, fastmath=_FAST)
-def _active_set(
+def active_set_kernel(
     H: NDArray[np.float64],
     g: NDArray[np.float64],
     lo: NDArray[np.float64],
@@ -147,31 +158,32 @@ def _active_set(
     block_tries: int,
     exchange_tol: float,
     kkt_tol: float,
-) -> tuple[
-    NDArray[np.float64], NDArray[np.int8], NDArray[np.int64], NDArray[np.bool_]
-]:  # pragma: no cover - compiled
-    """The active-set iteration of every problem (see the module docstring); returns x
-    (clipped to the box), the active sets (pinned variables marked by their multipliers'
-    signs), the numbers of solves and the mask of the problems solved (converged and passed
-    the KKT check); the others' x and active are to be replaced by the fallback's."""
+    x_out: NDArray[np.float64],
+    active: NDArray[np.int8],
+    iterations: NDArray[np.int64],
+    failed: NDArray[np.bool_],
+) -> int:  # pragma: no cover - compiled
+    """The active-set iteration of every problem (see the module docstring), into x_out
+    (clipped to the box), active (pinned variables marked by their multipliers' signs),
+    iterations (the numbers of solves) and failed (not converged or failed the KKT check:
+    their x and active are to be replaced by the fallback's); returns the count of failed."""
     B, n = g.shape
-    x_out = np.zeros((B, n))
-    active = np.zeros((B, n), dtype=np.int8)
-    iterations = np.zeros(B, dtype=np.int64)
-    solved = np.zeros(B, dtype=np.bool_)
-    L = np.empty((n, n))
+    L = np.empty((n + 1, n))  # the factor of H_FF, and L⁻¹c as its last row
+    d = np.empty(n)  # 1 / diag(L)
     x = np.empty(n)
-    c = np.empty(n)
+    r = np.empty(n)  # the multipliers r = Hx + g of the fixed variables
     free = np.empty(n, dtype=np.int64)
-    nz = np.empty(n, dtype=np.int64)  # indices of the nonzero entries of x
     new = np.empty(n, dtype=np.int8)  # the new state of each exchanged variable, 2 if kept
     kkt_scale = kkt_tol / exchange_tol
+    n_failed = 0
     for b in range(B):
         A = active[b]
         Hb = H[b]
         gb = g[b]
         lob = lo[b]
         upb = up[b]
+        iterations[b] = 0
+        failed[b] = True
         # Tolerances: multipliers relative to 1 + max|g| (NaN propagates: NaN > a is False).
         g_max = 0.0
         for i in range(n):
@@ -181,23 +193,26 @@ def _active_set(
         tol_r = exchange_tol * (1.0 + g_max)
         feasible = True
         for i in range(n):
+            x_out[b, i] = 0.0
+            w = warm[b, i]  # read before A[i] is written (warm may be active itself)
             if not lob[i] <= upb[i]:  # NaN or crossed bounds: DAQP's problem
                 feasible = False
             if lob[i] == upb[i]:
                 A[i] = -1
-            elif warm[b, i] > 0 and upb[i] < np.inf:
+            elif w > 0 and upb[i] < np.inf:
                 A[i] = 1
-            elif warm[b, i] < 0 and lob[i] > -np.inf:
+            elif w < 0 and lob[i] > -np.inf:
                 A[i] = -1
+            else:
+                A[i] = 0
         if not feasible:
+            n_failed += 1
             continue
         best = n + 1
         tries = block_tries
-        converged = False
         for k in range(1, max_iterations + 1):
             iterations[b] = k
             n_free = 0
-            n_nz = 0
             for i in range(n):
                 if A[i] == 0:
                     free[n_free] = i
@@ -205,29 +220,23 @@ def _active_set(
                     x[i] = 0.0
                 else:
                     x[i] = lob[i] if A[i] < 0 else upb[i]
-                    if x[i] != 0.0:  # only fixed variables off zero enter H_FA x_A
-                        nz[n_nz] = i
-                        n_nz += 1
-            # The free block H_FF x_F = −(g_F + H_FA x_A), gathered into L and c.
+            # The free block H_FF x_F = −(g_F + H_FA x_A) (x_F = 0 here), gathered into L,
+            # with the right-hand side as its last row.
+            Lc = L[n_free]
             for p in range(n_free):
-                i = free[p]
-                Hi = Hb[i]
-                t = gb[i]
-                for a in range(n_nz):
-                    t += Hi[nz[a]] * x[nz[a]]
-                c[p] = -t
+                Hi = Hb[free[p]]
+                Lc[p] = -(gb[free[p]] + _dot(Hi, x, 0, n))
+                Lp = L[p]
                 for q in range(p + 1):
-                    L[p, q] = Hi[free[q]]
-            if not _cholesky(L, n_free):
+                    Lp[q] = Hi[free[q]]
+            if not _cholesky(L, d, n_free):
                 break
-            _cholesky_solve(L, n_free, c)
-            for p in range(n_free):
-                x[free[p]] = c[p]
-            n_nz = 0  # the variables off zero now, for the multipliers r = Hx + g
-            for i in range(n):
-                if x[i] != 0.0:
-                    nz[n_nz] = i
-                    n_nz += 1
+            for i in range(n_free - 1, -1, -1):  # Lᵀ x_F = y, by the columns of Lᵀ
+                xi = Lc[i] * d[i]
+                x[free[i]] = xi
+                Li = L[i]
+                for p in range(i):
+                    Lc[p] -= Li[p] * xi
             # The exchange: free variables beyond a bound, fixed ones with a wrong-sign
             # multiplier (r·active > 0: r < 0 at a lower bound, r > 0 at an upper one).
             n_inf = 0
@@ -239,18 +248,25 @@ def _active_set(
                         new[i] = 1
                     elif x[i] < lob[i] - exchange_tol * (1.0 + abs(lob[i])):
                         new[i] = -1
-                elif lob[i] != upb[i]:
-                    r = gb[i]
-                    Hi = Hb[i]
-                    for a in range(n_nz):
-                        r += Hi[nz[a]] * x[nz[a]]
-                    if r * A[i] > tol_r:
-                        new[i] = 0
+                elif lob[i] != upb[i] and (gb[i] + _dot(Hb[i], x, 0, n)) * A[i] > tol_r:
+                    new[i] = 0
                 if new[i] != 2:
                     n_inf += 1
                     last = i
             if n_inf == 0:
-                converged = True
+                # Explicit KKT check at x clipped to the box (NaN fails it).
+                for i in range(n):
+                    x[i] = min(max(x[i], lob[i]), upb[i])
+                kkt = True
+                for i in range(n):
+                    r[i] = gb[i] + _dot(Hb[i], x, 0, n)
+                for i in range(n):
+                    x_out[b, i] = x[i]
+                    if lob[i] == upb[i]:
+                        A[i] = -1 if r[i] >= 0.0 else 1
+                    elif not (abs(r[i]) if A[i] == 0 else r[i] * A[i]) <= kkt_scale * tol_r:
+                        kkt = False
+                failed[b] = not kkt
                 break
             improved = n_inf < best
             single = not improved and tries <= 0
@@ -265,24 +281,9 @@ def _active_set(
                 for i in range(n):
                     if new[i] != 2:
                         A[i] = new[i]
-        if not converged:
-            continue
-        # Explicit KKT check at x clipped to the box (NaN fails it).
-        kkt = True
-        for i in range(n):
-            if x[i] < lob[i]:
-                x[i] = lob[i]
-            elif x[i] > upb[i]:
-                x[i] = upb[i]
-            x_out[b, i] = x[i]
-        for i in range(n):
-            r = gb[i] + _dot(Hb[i], x, n)
-            if lob[i] == upb[i]:
-                A[i] = -1 if r >= 0.0 else 1
-            elif not (abs(r) if A[i] == 0 else r * A[i]) <= kkt_scale * tol_r:
-                kkt = False
-        solved[b] = kkt
-    return x_out, active, iterations, solved
+        if failed[b]:
+            n_failed += 1
+    return n_failed
 
 
 def _fallback(
@@ -296,8 +297,9 @@ def _fallback(
         x, _, flag, info = daqp.solve(
             H, g, np.zeros((0, n)), up, lo, sense, primal_tol=_DAQP_PRIMAL_TOL
         )
-        if flag >= 1:
-            active = np.sign(np.asarray(info["lam"], dtype=float)[:n]).astype(np.int8)
+        lam = np.asarray(info["lam"], dtype=float)[:n]
+        if flag >= 1 and np.isfinite(lam).all():  # NaN in, NaN out: no active set there
+            active = np.sign(lam).astype(np.int8)
             x = np.where(active < 0, lo, np.where(active > 0, up, np.asarray(x, dtype=float)))
             return np.clip(x, lo, up), active
     except Exception:  # any failure of the external solver means "fall back"
@@ -343,18 +345,32 @@ def solve_box_qp_batch(
         if w.dtype != np.int8:
             w = (w > 0).view(np.int8) - (w < 0).view(np.int8)
         w = np.ascontiguousarray(w)
-    x, A, iterations, solved = _active_set(
-        H, g, lo, up, w, int(max_iterations), int(_BLOCK_TRIES), _EXCHANGE_TOL, _KKT_TOL
-    )
-    fallback = ~solved
-    if not solved.all():
+    x = np.empty((B, n))
+    A = np.empty((B, n), dtype=np.int8)
+    iterations = np.empty(B, dtype=np.int64)
+    fallback = np.empty(B, dtype=np.bool_)
+    if active_set_kernel(
+        H,
+        g,
+        lo,
+        up,
+        w,
+        int(max_iterations),
+        int(BLOCK_TRIES),
+        EXCHANGE_TOL,
+        KKT_TOL,
+        x,
+        A,
+        iterations,
+        fallback,
+    ):
         for b in np.nonzero(fallback)[0]:
             x[b], A[b] = _fallback(H[b], g[b], lo[b], up[b])
             pinned = lo[b] == up[b]
             if pinned.any():
                 r = H[b] @ x[b] + g[b]
                 A[b, pinned] = np.where(r[pinned] >= 0, -1, 1)
-    return BoxQPBatch(x=x, active=A, iterations=iterations, fallback=fallback)
+    return BoxQPBatch(x, A, iterations, fallback)
 
 
 def solve_box_qp_one(

@@ -19,9 +19,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from cometh.fusion.boxqp import _EXCHANGE_TOL as EXCHANGE_TOL
-from cometh.fusion.boxqp import _KKT_TOL as KKT_TOL
-from cometh.fusion.boxqp import _active_set as active_set_kernel
+from cometh.fusion.boxqp import BLOCK_TRIES, EXCHANGE_TOL, KKT_TOL, active_set_kernel
 from cometh.fusion.kernels.ik import ik_progress, information, qp_terms, step_box, step_fit
 from cometh.model.kernels import fk_kernel, integrate_kernel
 
@@ -41,8 +39,7 @@ Tree = tuple[_I, NDArray[np.bool_], _F, _F, _I, _I]
 Marks = tuple[_I, _I, _I, _I, _I, _I]
 """Of the landmarks: parent joint, row in the placements, chain_ptr, chain, cols_ptr, cols."""
 
-_QP_ITERATIONS = 20  # active-set solves per QP before it is handed to the fallback
-_BLOCK_TRIES = 3
+_QP_ITERATIONS = 100  # active-set solves per QP before the fallback (1 % need over 20)
 
 
 @numba.njit(cache=True)
@@ -85,6 +82,8 @@ def ik_fit(
     fit_new, fit_model = np.empty(1), np.empty(1)
     cost_old, cost_new, wsum = np.empty(1), np.empty(1), np.empty(1)
     better, stop = np.empty(1, dtype=np.bool_), np.empty(1, dtype=np.bool_)
+    dq, qp_iterations = np.empty((1, nv)), np.empty(1, dtype=np.int64)
+    qp_failed = np.empty(1, dtype=np.bool_)
     dt_b = np.empty(0) if dt_s.shape[0] == 0 else np.empty(1)
     for b in range(n_b):
         qb, wb, Tb = q[b : b + 1], w[b : b + 1], T[b : b + 1]
@@ -111,14 +110,11 @@ def ik_fit(
             step_box(qb, taken, dt_b, lower, upper, v_lower, v_upper, gamma, v_scale, wb,
                      cols_ptr, cols, prior == 0.0, lo, hi)  # fmt: skip
             qp_terms(Jb, r, wb, cols_ptr, cols, damping + prior, prior, taken, H, g)
-            dq, act, _, solved = active_set_kernel(
-                H, g, lo, hi, active[b : b + 1], _QP_ITERATIONS, _BLOCK_TRIES, EXCHANGE_TOL,
-                KKT_TOL,
-            )  # fmt: skip
-            if not solved[0]:
+            act = active[b : b + 1]  # the warm start, overwritten by the new active set
+            if active_set_kernel(H, g, lo, hi, act, _QP_ITERATIONS, BLOCK_TRIES, EXCHANGE_TOL,
+                                 KKT_TOL, dq, act, qp_iterations, qp_failed):  # fmt: skip
                 status[b] = FIT_QP_FAILED
                 break
-            active[b] = act[0]
             integrate_kernel(qb, dq, free, idx_q, idx_v, q_new)
             fk_kernel(q_new, parents, free, axes, rot0, placed[b : b + 1], idx_q, idx_v,
                       lm_joint, lm_row, chain_ptr, chain, pos_new, J_new)  # fmt: skip

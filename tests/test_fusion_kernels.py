@@ -153,20 +153,23 @@ def test_kalman_kernels_match_predict_and_update() -> None:
     np.testing.assert_allclose(Pk, ref2.P, atol=1e-12)
 
 
-def test_preprocess_filters_and_weights_each_keypoint() -> None:
+@pytest.mark.parametrize("layouts", [["body12", "coco17"], ["coco17"]])
+def test_preprocess_filters_and_weights_each_keypoint(layouts: list[str]) -> None:
+    """Mixed layout sizes (padded) and one size (stacked at once), devices known or not,
+    confidences given or not."""
     rng = np.random.default_rng(2)
     cfg = FusionConfig(min_keypoints=4, min_confidence=0.2)
     dev = Device("cam", np.zeros(3), np.eye(3), rate_hz=30.0, max_range_m=3.0)
-    layouts = ["body12", "coco17"]
     msgs, devs, maps = [], [], []
     internal = list(dict.fromkeys(get_layout("body12").keypoints + get_layout("coco17").keypoints))
     for i in range(4):
-        lay = get_layout(layouts[i % 2])
+        lay = get_layout(layouts[i % len(layouts)])
         dets = []
         for _ in range(3):
             kp = rng.uniform(-3, 3, (len(lay), 3))
             kp[rng.random(len(lay)) < 0.2] = np.nan
-            dets.append(Detection(kp, rng.uniform(0, 1, len(lay))))
+            given = rng.random() < 0.8
+            dets.append(Detection(kp, rng.uniform(0, 1, len(lay)) if given else None))
         msgs.append(Message(device="cam", timestamp=0.0, layout=lay.name, detections=dets))
         devs.append(dev if i < 3 else None)
         maps.append(np.array([internal.index(n) for n in lay.keypoints]))
@@ -176,7 +179,7 @@ def test_preprocess_filters_and_weights_each_keypoint() -> None:
     for m, d, li in zip(msgs, devs, maps, strict=True):
         for det in m.detections:
             dist = np.linalg.norm(det.keypoints_m, axis=1)
-            conf = np.asarray(det.confidence)
+            conf = np.ones(len(dist)) if det.confidence is None else np.asarray(det.confidence)
             ok = np.isfinite(det.keypoints_m).all(axis=1) & (conf >= 0.2)
             if d is not None:
                 ok &= dist <= 3.0 * cfg.range_scale

@@ -97,42 +97,50 @@ def preprocess_messages(
             if m.detections]  # fmt: skip
     if not msgs:
         return Observations.empty(n_internal)
+    n_m = len(msgs)
     counts = [len(m.detections) for m, _, _ in msgs]
-    n_d = sum(counts)
-    n_k = max(len(li) for _, _, li in msgs)
-    kp = np.full((n_d, n_k, 3), np.nan)
-    conf = np.zeros((n_d, n_k))
-    index = np.zeros((n_d, n_k), dtype=np.int64)
-    centre = np.zeros((n_d, 3))
-    located = np.zeros(n_d, dtype=bool)
-    limit = np.full(n_d, np.inf)
-    r = 0
-    for (m, dev, li), c in zip(msgs, counts, strict=True):
-        k = len(li)
-        kp[r : r + c, :k] = [d.keypoints_m for d in m.detections]
-        conf[r : r + c, :k] = [
-            d.confidence if d.confidence is not None else np.ones(k) for d in m.detections
-        ]
-        index[r : r + c, :k] = li
+    sizes = [len(li) for _, _, li in msgs]
+    n_k = max(sizes)
+    dets = [d for m, _, _ in msgs for d in m.detections]
+    ones = np.ones(n_k)
+    if min(sizes) == n_k:  # one layout size (the usual case): stack all at once
+        kp = np.array([d.keypoints_m for d in dets], dtype=float)
+        conf = np.array([ones if d.confidence is None else d.confidence for d in dets], float)
+    else:
+        kp = np.full((len(dets), n_k, 3), np.nan)
+        conf = np.zeros((len(dets), n_k))
+        for r, d in enumerate(dets):
+            k = len(d.keypoints_m)
+            kp[r, :k] = d.keypoints_m
+            conf[r, :k] = ones[:k] if d.confidence is None else d.confidence
+    index = np.zeros((n_m, n_k), dtype=np.int64)
+    centre = np.zeros((n_m, 3))
+    located = np.zeros(n_m, dtype=bool)
+    limit = np.full(n_m, np.inf)
+    for i, (_, dev, li) in enumerate(msgs):
+        index[i, : len(li)] = li
         if dev is not None:
-            centre[r : r + c] = dev.position_m
-            located[r : r + c] = True
+            centre[i] = dev.position_m
+            located[i] = True
             rng = dev.max_range_m if dev.max_range_m is not None else cfg.max_range_m
-            limit[r : r + c] = rng * cfg.range_scale
-        r += c
+            limit[i] = rng * cfg.range_scale
+    n_d = len(dets)
     x = np.full((n_d, n_internal, 3), np.nan)
     w = np.zeros((n_d, n_internal))
-    enough = np.zeros(n_d, dtype=bool)
-    filter_detections(
-        kp, conf, centre, located, limit, index, cfg.min_confidence,
+    enough = np.empty(n_d, dtype=bool)
+    n_ok = filter_detections(
+        kp, conf, np.repeat(np.arange(n_m, dtype=np.int64), counts), centre, located, limit,
+        index, np.array(sizes, dtype=np.int64), cfg.min_confidence,
         cfg.weighting == "identity", cfg.noise_sigma0_m, cfg.noise_k_per_m,
         cfg.min_keypoints, x, w, enough,
     )  # fmt: skip
     devices_of = [m.device for (m, _, _), c in zip(msgs, counts, strict=True) for _ in range(c)]
+    if n_ok == n_d:
+        return Observations(x, w, tuple(devices_of))
     use = enough.tolist()
     return Observations(
         x[enough], w[enough], tuple(d for d, u in zip(devices_of, use, strict=True) if u),
-        n_d - int(enough.sum()),
+        n_d - n_ok,
     )  # fmt: skip
 
 

@@ -20,10 +20,12 @@ __all__ = ["clean_rows", "filter_detections", "merge_rows"]
 def filter_detections(
     kp: NDArray[np.float64],  # (D, K, 3) keypoints of the message layouts
     conf: NDArray[np.float64],  # (D, K)
-    centre: NDArray[np.float64],  # (D, 3) camera centre of each detection
-    located: NDArray[np.bool_],  # (D,) whether the camera centre is known
-    limit_m: NDArray[np.float64],  # (D,) range limit (already scaled)
-    index: NDArray[np.int64],  # (D, K) internal landmark of each keypoint
+    message: NDArray[np.int64],  # (D,) the message of each detection
+    centre: NDArray[np.float64],  # (M, 3) camera centre of each message's device
+    located: NDArray[np.bool_],  # (M,) whether the camera centre is known
+    limit_m: NDArray[np.float64],  # (M,) range limit (already scaled)
+    index: NDArray[np.int64],  # (M, K) internal landmark of each keypoint of the layout
+    n_keypoints: NDArray[np.int64],  # (M,) keypoints of each message's layout (≤ K)
     min_confidence: float,
     identity: bool,
     sigma0_m: float,
@@ -32,11 +34,14 @@ def filter_detections(
     x: NDArray[np.float64],  # out (D, N, 3), NaN-filled by the caller
     w: NDArray[np.float64],  # out (D, N), zero-filled by the caller
     enough: NDArray[np.bool_],  # out (D,)
-) -> None:  # pragma: no cover - compiled
-    """The keypoint filters and weights of :func:`cometh.fusion.preprocess.preprocess_messages`."""
+) -> int:  # pragma: no cover - compiled
+    """The keypoint filters and weights of :func:`cometh.fusion.preprocess.preprocess_messages`;
+    returns the number of detections with enough keypoints."""
+    n_enough = 0
     for d in range(kp.shape[0]):
         count = 0
-        for k in range(kp.shape[1]):
+        m = message[d]
+        for k in range(n_keypoints[m]):
             px, py, pz = kp[d, k, 0], kp[d, k, 1], kp[d, k, 2]
             c = conf[d, k]
             if not (np.isfinite(px) and np.isfinite(py) and np.isfinite(pz)):
@@ -44,12 +49,12 @@ def filter_detections(
             if not (c >= min_confidence and c > 0.0):
                 continue
             dist = 0.0
-            if located[d]:
-                dx, dy, dz = px - centre[d, 0], py - centre[d, 1], pz - centre[d, 2]
+            if located[m]:
+                dx, dy, dz = px - centre[m, 0], py - centre[m, 1], pz - centre[m, 2]
                 dist = np.sqrt(dx * dx + dy * dy + dz * dz)
-                if not dist <= limit_m[d]:
+                if not dist <= limit_m[m]:
                     continue
-            j = index[d, k]
+            j = index[m, k]
             x[d, j, 0], x[d, j, 1], x[d, j, 2] = px, py, pz
             if identity:
                 w[d, j] = 1.0
@@ -58,6 +63,8 @@ def filter_detections(
                 w[d, j] = c / (sigma * sigma)
             count += 1
         enough[d] = count >= max(min_keypoints, 1)
+        n_enough += enough[d]
+    return n_enough
 
 
 @numba.njit(cache=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from cometh.fusion.association import assign, association_cost
@@ -12,6 +13,7 @@ from cometh.fusion.kernels import (
     assign_by_group,
     ca_predict,
     clean_rows,
+    correct_states,
     hungarian,
     kalman_correct,
     kappa2_cost,
@@ -258,3 +260,41 @@ def test_assign_by_group_is_assign_per_device(seed: int) -> None:
         for b, a in assign(cost[:, cols], 0.6).pairs:
             want[cols[a]] = b
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_correct_states_is_the_measurement_step(adaptive: bool) -> None:
+    """Against Pinocchio's difference and integrate, :func:`update` and a clip, on the
+    rows fitted (the others untouched)."""
+    body = BodyModel()
+    tree = body.tree
+    rng = np.random.default_rng(12)
+    n_b, nv = 4, body.nv
+    q = np.stack([body.configuration(position_m=[i, 0.0, 1.0]) for i in range(n_b)])
+    q[:, 7:] += rng.normal(0, 0.3, (n_b, q.shape[1] - 7))
+    x = rng.normal(0, 0.1, (n_b, nv, 3))
+    x[:, :, 0] = 0.0
+    P = np.stack([initial_state(np.zeros(nv), v).P for v in rng.uniform(0.1, 1.0, n_b)])
+    active = rng.integers(-1, 2, (n_b, nv)).astype(np.int8)
+    rows = np.array([2, 0])
+    q_fit = np.stack([pin.integrate(body.model, q[b], rng.normal(0, 0.4, nv)) for b in rows])
+    act_fit = rng.integers(-1, 2, (2, nv)).astype(np.int8)
+    info = rng.uniform(0.0, 50.0, (2, nv))
+    ref_q, ref_x, ref_P = q.copy(), x.copy(), P.copy()
+    for i, b in enumerate(rows):
+        z = pin.difference(body.model, q[b], q_fit[i])
+        r = 0.02 / np.maximum(info[i], 1e-6) if adaptive else np.full(nv, 0.02)
+        st = update(KalmanState(x[b], P[b]), z, r)
+        qb = pin.integrate(body.model, q[b], st.x[:, 0])
+        qb[7:] = np.clip(qb[7:], body.lower_rad[6:], body.upper_rad[6:])
+        ref_q[b], ref_x[b], ref_P[b] = qb, st.x, st.P
+        ref_x[b, :, 0] = 0.0
+    ref_active = active.copy()
+    ref_active[rows] = act_fit
+    correct_states(q, x, P, active, rows, q_fit, act_fit, info, 0.02, adaptive,
+                   body.lower_rad, body.upper_rad, tree.free, tree.idx_q, tree.idx_v)  # fmt: skip
+    np.testing.assert_allclose(q, ref_q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(x, ref_x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(P, ref_P, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(active, ref_active)
+    assert np.array_equal(q[[1, 3]], ref_q[[1, 3]])

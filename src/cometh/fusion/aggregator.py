@@ -33,7 +33,7 @@ from cometh.fusion.kalman import initial_state
 from cometh.fusion.kernels import (
     assign_by_group,
     ca_predict,
-    kalman_correct,
+    correct_states,
     kappa2_cost,
     mean_distances,
 )
@@ -46,7 +46,7 @@ from cometh.fusion.track import BodyStates, Track, TrackStatus
 from cometh.io import Body, Frame, Message, Rig, coerce_rig, parse_message
 from cometh.layouts import Layout, get_layout
 from cometh.model import BodyModel, HeightEstimator, LandmarkSet, estimate_height
-from cometh.model.batch import KinematicsBatch, difference_batch, fk_batch, integrate_batch
+from cometh.model.batch import KinematicsBatch, fk_batch, integrate_batch
 
 __all__ = ["Aggregator", "AggregatorStats"]
 
@@ -344,29 +344,24 @@ class Aggregator:
             tr.last_seen_s = t
         sel = [order[i] for i in fit.tolist()]
         st = self._states
-        st.observed_s[sel] = np.where(seen[fit], t, st.observed_s[sel])
+        # Every body, in order (the usual tick): views instead of fancy-indexed copies.
+        fitted: slice | list[int] = slice(None) if sel == list(range(len(st.q))) else sel
+        st.observed_s[fitted] = np.where(seen[fit], t, st.observed_s[fitted])
         assert kin.jacobians is not None
-        warm = st.active[sel]
-        q0 = st.q[sel]
         ik = solve_ik_batch(
-            models, q0, self._lset, merged.targets_m[fit], merged.weights[fit], dt_s=dt,
+            models, st.q[fitted], self._lset, merged.targets_m[fit], merged.weights[fit], dt_s=dt,
             damping=cfg.damping, prior=cfg.ik_prior, gamma=cfg.gamma,
             velocity_scale=cfg.velocity_limit_scale, max_iterations=cfg.ik_max_iterations,
-            tolerance_m=cfg.ik_tolerance_m, warm=warm,
-            start=KinematicsBatch(kin.positions_m[sel], kin.jacobians[sel]),
-            model_stop=cfg.ik_model_stop, solver=cfg.qp_solver, placements_m=st.placed_m[sel],
+            tolerance_m=cfg.ik_tolerance_m, warm=st.active[fitted],
+            start=KinematicsBatch(kin.positions_m[fitted], kin.jacobians[fitted]),
+            model_stop=cfg.ik_model_stop, solver=cfg.qp_solver, placements_m=st.placed_m[fitted],
         )  # fmt: skip
-        z = difference_batch(models, q0, ik.q)
-        r = np.full(z.shape, cfg.kf_measurement_noise)
-        if cfg.kf_adaptive:
-            r = cfg.kf_measurement_noise / np.maximum(ik.information, 1e-6)
-        kx, kP = st.kf_x[sel], st.kf_P[sel]
-        kalman_correct(kx, kP, z, r)  # kalman.update
-        q = integrate_batch(models, q0, kx[:, :, 0])
-        lim = models[0]
-        q[:, 7:] = np.clip(q[:, 7:], lim.lower_rad[6:], lim.upper_rad[6:])
-        kx[:, :, 0] = 0.0
-        st.q[sel], st.kf_x[sel], st.kf_P[sel], st.active[sel] = q, kx, kP, ik.active
+        lim, tree = models[0], models[0].tree
+        correct_states(
+            st.q, st.kf_x, st.kf_P, st.active, np.array(sel, dtype=np.int64), ik.q, ik.active,
+            ik.information, cfg.kf_measurement_noise, cfg.kf_adaptive, lim.lower_rad,
+            lim.upper_rad, tree.free, tree.idx_q, tree.idx_v,
+        )  # fmt: skip  # kalman.update of q_fit ⊖ q, then q ← clip(q ⊕ x₀)
 
     def _rescale(self, tr: Track) -> None:
         est = tr.heights.estimate()

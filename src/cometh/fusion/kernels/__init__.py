@@ -18,7 +18,9 @@ fuser's small arrays (12 keypoints × 3 coordinates, a few dozen detections per 
   of one device's detections against the bodies, and :func:`assign_by_group` —
   :func:`cometh.fusion.association.assign` for every device at once.
 - :func:`ca_predict`, :func:`kalman_correct` — :func:`cometh.fusion.kalman.predict` and
-  :func:`cometh.fusion.kalman.update`, in place.
+  :func:`cometh.fusion.kalman.update`, in place; :func:`correct_states` — the fuser's
+  measurement step (difference, correction, step, clip) on its stacked states.
+- :func:`cometh.fusion.kernels.fit.ik_fit` — the whole IK fit of a tick in one call.
 """
 
 from __future__ import annotations
@@ -31,12 +33,13 @@ from cometh.fusion.kernels.association import (
 )
 from cometh.fusion.kernels.cleaning import clean_rows, filter_detections, merge_rows
 from cometh.fusion.kernels.ik import ik_progress, information, qp_terms, step_box, step_fit
-from cometh.fusion.kernels.kalman import ca_predict, kalman_correct
+from cometh.fusion.kernels.kalman import ca_predict, correct_states, kalman_correct
 
 __all__ = [
     "assign_by_group",
     "ca_predict",
     "clean_rows",
+    "correct_states",
     "filter_detections",
     "hungarian",
     "ik_progress",

@@ -1,5 +1,6 @@
 """The Kalman filter in place: :func:`ca_predict` and :func:`kalman_correct` compute
-:func:`cometh.fusion.kalman.predict` and :func:`cometh.fusion.kalman.update`.
+:func:`cometh.fusion.kalman.predict` and :func:`cometh.fusion.kalman.update`;
+:func:`correct_states` is the fuser's whole measurement step on its stacked body states.
 """
 
 from __future__ import annotations
@@ -8,7 +9,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ca_predict", "kalman_correct"]
+from cometh.model.kernels import difference_kernel, integrate_kernel
+
+__all__ = ["ca_predict", "correct_states", "kalman_correct"]
 
 
 @numba.njit(cache=True)
@@ -61,3 +64,47 @@ def kalman_correct(
                 x[b, i, k] += K[k] * innov
                 for c in range(3):
                     P[b, i, k, c] -= K[k] * p0[c]
+
+
+@numba.njit(cache=True)
+def correct_states(
+    q: NDArray[np.float64],  # (N, nq) predicted configurations, corrected in place
+    kf_x: NDArray[np.float64],  # (N, nv, 3) Kalman states (x₀ = 0: deviation from q)
+    kf_P: NDArray[np.float64],  # (N, nv, 3, 3)
+    active: NDArray[np.int8],  # (N, nv) the QP warm starts
+    rows: NDArray[np.int64],  # (B,) the bodies fitted this tick
+    q_fit: NDArray[np.float64],  # (B, nq) their IK fits
+    active_fit: NDArray[np.int8],  # (B, nv) the fits' last active sets
+    information: NDArray[np.float64],  # (B, nv) the fits' information diagonals
+    noise: float,  # measurement noise (rad², or m² for the root translation)
+    adaptive: bool,  # noise / information instead of noise
+    lower: NDArray[np.float64],  # (nv,) position limits (root entries unused)
+    upper: NDArray[np.float64],
+    free: NDArray[np.bool_],  # (nj,) the tree, as for integrate_kernel
+    idx_q: NDArray[np.int64],
+    idx_v: NDArray[np.int64],
+) -> None:  # pragma: no cover - compiled
+    """For each fitted body b = rows[i]: the measurement z = q_fit ⊖ q_b, the correction
+    :func:`kalman_correct` with r = noise (or noise / max(information, 10⁻⁶)), then
+    q_b ← clip(q_b ⊕ x₀) to the position limits and x₀ ← 0; the fit's active set is kept."""
+    nv = kf_x.shape[1]
+    z = np.empty((1, nv))
+    r = np.empty((1, nv))
+    step = np.empty((1, nv))
+    q_new = np.empty((1, q.shape[1]))
+    for i in range(rows.shape[0]):
+        b = rows[i]
+        difference_kernel(q[b : b + 1], q_fit[i : i + 1], free, idx_q, idx_v, z)
+        for k in range(nv):
+            r[0, k] = noise / max(information[i, k], 1e-6) if adaptive else noise
+        kalman_correct(kf_x[b : b + 1], kf_P[b : b + 1], z, r)
+        for k in range(nv):
+            step[0, k] = kf_x[b, k, 0]
+            kf_x[b, k, 0] = 0.0
+        integrate_kernel(q[b : b + 1], step, free, idx_q, idx_v, q_new)
+        for j in range(1, free.shape[0]):
+            if not free[j]:
+                qi, vi = idx_q[j], idx_v[j]
+                q_new[0, qi] = min(max(q_new[0, qi], lower[vi]), upper[vi])
+        q[b] = q_new[0]
+        active[b] = active_fit[i]

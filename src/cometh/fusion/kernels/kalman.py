@@ -52,18 +52,20 @@ def kalman_correct(
     r: NDArray[np.float64],  # (B, n) measurement noise
 ) -> None:  # pragma: no cover - compiled
     """:func:`cometh.fusion.kalman.update` in place (every DOF measured)."""
-    K = np.empty(3)
     for b in range(x.shape[0]):
         for i in range(x.shape[1]):
-            s = P[b, i, 0, 0] + r[b, i]
-            for k in range(3):
-                K[k] = P[b, i, k, 0] / s
+            Pi = P[b, i]
+            p0, p1, p2 = Pi[0, 0], Pi[0, 1], Pi[0, 2]  # the measured row of P (H = e₀ᵀ)
+            s = p0 + r[b, i]
+            k0, k1, k2 = p0 / s, Pi[1, 0] / s, Pi[2, 0] / s
             innov = z[b, i] - x[b, i, 0]
-            p0 = P[b, i, 0].copy()
-            for k in range(3):
-                x[b, i, k] += K[k] * innov
-                for c in range(3):
-                    P[b, i, k, c] -= K[k] * p0[c]
+            x[b, i, 0] += k0 * innov
+            x[b, i, 1] += k1 * innov
+            x[b, i, 2] += k2 * innov
+            for k, kk in ((0, k0), (1, k1), (2, k2)):
+                Pi[k, 0] -= kk * p0
+                Pi[k, 1] -= kk * p1
+                Pi[k, 2] -= kk * p2
 
 
 @numba.njit(cache=True)

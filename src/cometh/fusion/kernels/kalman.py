@@ -22,26 +22,24 @@ def ca_predict(
     process_noise: NDArray[np.float64],  # (B,)
 ) -> None:  # pragma: no cover - compiled
     """:func:`cometh.fusion.kalman.predict` in place, one step and noise per batch entry."""
-    F = np.zeros((3, 3))
     FP = np.empty((3, 3))
     for b in range(x.shape[0]):
         a = dt_s[b]
-        F[0, 0] = F[1, 1] = F[2, 2] = 1.0
-        F[0, 1] = F[1, 2] = a
-        F[0, 2] = 0.5 * a * a
+        h = 0.5 * a * a  # F = [[1, a, h], [0, 1, a], [0, 0, 1]], products written out
         for i in range(x.shape[1]):
             x0, x1, x2 = x[b, i, 0], x[b, i, 1], x[b, i, 2]
-            x[b, i, 0] = x0 + F[0, 1] * x1 + F[0, 2] * x2
-            x[b, i, 1] = x1 + F[1, 2] * x2
-            for r in range(3):
-                for c in range(3):
-                    FP[r, c] = (
-                        F[r, 0] * P[b, i, 0, c] + F[r, 1] * P[b, i, 1, c] + F[r, 2] * P[b, i, 2, c]
-                    )
-            for r in range(3):
-                for c in range(3):
-                    P[b, i, r, c] = FP[r, 0] * F[c, 0] + FP[r, 1] * F[c, 1] + FP[r, 2] * F[c, 2]
-                P[b, i, r, r] += process_noise[b]
+            x[b, i, 0] = x0 + a * x1 + h * x2
+            x[b, i, 1] = x1 + a * x2
+            Pi = P[b, i]
+            for c in range(3):  # FP = F P
+                FP[0, c] = Pi[0, c] + a * Pi[1, c] + h * Pi[2, c]
+                FP[1, c] = Pi[1, c] + a * Pi[2, c]
+                FP[2, c] = Pi[2, c]
+            for r in range(3):  # P = (F P) Fᵀ + Σ
+                Pi[r, 0] = FP[r, 0] + a * FP[r, 1] + h * FP[r, 2]
+                Pi[r, 1] = FP[r, 1] + a * FP[r, 2]
+                Pi[r, 2] = FP[r, 2]
+                Pi[r, r] += process_noise[b]
 
 
 @numba.njit(cache=True)

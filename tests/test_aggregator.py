@@ -224,3 +224,17 @@ def test_in_memory_messages_are_checked_too(caplog: pytest.LogCaptureFixture) ->
     nan_kp[:6] = np.nan  # NaN means missing: the message is usable
     assert agg.add(Message("cam0", 0.0, "body12", [Detection(nan_kp)])) is True
     agg.step(0.0)
+
+
+def test_warm_up_leaves_no_trace(stream: Stream) -> None:
+    """The warm-up's throwaway stream changes nothing the aggregator then does: the same
+    frames, ids from 1, fresh counters, with the warm-up on (the default) and off."""
+    warm, cold = Aggregator(rig=stream.rig), Aggregator(rig=stream.rig, config={"warm_up": False})
+    assert warm.stats == cold.stats and warm.tracks == [] and warm.config.warm_up
+    a, b = run(stream, warm), run(stream, cold)
+    assert [[x.id for x in f.bodies] for f in a] == [[x.id for x in f.bodies] for f in b]
+    assert min(x.id for f in a for x in f.bodies) == 1
+    for fa, fb in zip(a, b, strict=True):
+        for x, y in zip(fa.bodies, fb.bodies, strict=True):
+            np.testing.assert_array_equal(x.keypoints_m, y.keypoints_m)
+    assert warm.stats == cold.stats

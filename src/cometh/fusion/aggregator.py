@@ -43,6 +43,7 @@ from cometh.fusion.preprocess import Observations, message_problem, preprocess_m
 from cometh.fusion.swap import swap_permutations
 from cometh.fusion.sync import MeasurementQueue, SyncStats
 from cometh.fusion.track import BodyStates, Track, TrackStatus
+from cometh.fusion.warmup import warm_up
 from cometh.io import Body, Frame, Message, Rig, coerce_rig, parse_message
 from cometh.layouts import Layout, get_layout
 from cometh.model import BodyModel, HeightEstimator, LandmarkSet, estimate_height
@@ -110,6 +111,8 @@ class Aggregator:
         self._extend_names(self.out_layout)
         self._states = BodyStates.empty(self._template, len(self._names))
         self._poses = np.zeros((0, len(self._names), 3))  # landmarks of each track's row
+        if self.config.warm_up:
+            warm_up(self.config, self._template)
 
     # ------------------------------------------------------------------ internals
     def _extend_names(self, layout: Layout) -> None:

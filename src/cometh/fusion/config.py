@@ -101,6 +101,11 @@ class FusionConfig:
     Output:
         layout: keypoint layout of the output bodies.
         default_height_m: stature assumed until bones are measured.
+    Run time:
+        warm_up: when the aggregator is built, run a short synthetic stream through a
+            throwaway one (:mod:`cometh.fusion.warmup`), so that the compiled kernels are
+            loaded before the first tick instead of on the first ticks (~0.5 s) and the
+            first QP fallback (~40 ms).
     """
 
     sync_window_s: float = 0.07
@@ -141,6 +146,7 @@ class FusionConfig:
     kf_adaptive: bool = False
     layout: str = "body12"
     default_height_m: float = 1.70
+    warm_up: bool = True
 
     def __post_init__(self) -> None:
         positive = [f.name for f in fields(self) if f.type in ("float", "int")]

@@ -1,0 +1,57 @@
+"""Loading the fuser's compiled kernels before a stream starts.
+
+numba compiles each kernel on its first call (10-20 s in all on a fresh install) or, once
+compiled, loads it from its on-disk cache (a few to tens of ms per kernel). Left to the
+stream, that cost lands on the first ticks (measured: ~0.45 s on the first tick, ~70 ms on
+the next two) and on the first use of a rare path (a QP handed to the fallback: ~40 ms,
+mid-stream). :func:`warm_up` runs every kernel of a tick once beforehand: a short
+synthetic stream (two devices, one person at rest, with noise) through a throwaway
+aggregator, then the Python-loop IK fit that the fallback uses. The aggregator calls it
+when built (``FusionConfig.warm_up``); in a process where the kernels are loaded it takes
+a few ms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cometh.fusion.config import FusionConfig
+from cometh.fusion.ik import _fit_loop
+from cometh.io import Detection, Message
+from cometh.layouts import get_layout
+from cometh.model import BodyModel
+from cometh.model.batch import fk_batch
+
+__all__ = ["warm_up"]
+
+
+_RATE_HZ = 30.0
+
+
+def warm_up(config: FusionConfig, template: BodyModel | None = None) -> None:
+    """Run each compiled kernel of :class:`~cometh.fusion.Aggregator` once (see the
+    module docstring), on a copy of ``template`` (a body of ``config``'s default height
+    when ``None``); deterministic, with no effect outside its own objects."""
+    from cometh.fusion.aggregator import Aggregator  # the aggregator calls this module
+
+    cfg = config.replace(warm_up=False)
+    agg = Aggregator(rig=None, config=cfg)
+    body = BodyModel(cfg.default_height_m) if template is None else template.copy()
+    layout = get_layout(cfg.layout)
+    truth = body.keypoints(body.configuration(position_m=[0.0, 2.0, 0.95]), layout)
+    rng = np.random.default_rng(0)
+    for k in range(max(cfg.confirm_hits, 3) + 2):  # a birth, its confirmation, rescales
+        t = k / _RATE_HZ
+        for device in ("warm-up-a", "warm-up-b"):
+            kp = truth + rng.normal(0.0, 0.01, truth.shape)
+            det = Detection(kp, np.full(len(layout), 0.9))
+            agg.add(Message(device=device, timestamp=t, layout=layout.name, detections=[det]))
+        agg.step(t)
+    # The fallback's path: the fit as a loop over batched kernels (QPs by the batch solver).
+    lset = body.landmark_set(layout)
+    q0 = body.neutral()[None]
+    kin = fk_batch([body], q0, lset, jacobians=True)
+    targets = kin.positions_m + 0.02
+    _fit_loop([body], q0, lset, targets, np.ones((1, len(layout))), np.ones(1), kin, None,
+              body.placements_m[None], "active-set", cfg.damping, cfg.ik_prior, cfg.gamma,
+              cfg.velocity_limit_scale, 2, cfg.ik_tolerance_m, cfg.ik_model_stop)  # fmt: skip

@@ -176,6 +176,11 @@ def test_config_validation() -> None:
         FusionConfig(gamma=2.0)
     with pytest.raises(ConfigError):
         FusionConfig(sync_window_s=-1.0)
+    # An int given for a float field (as JSON gives 1 for 1.0) is stored as a float: the
+    # compiled kernels see one type.
+    cfg = FusionConfig.from_dict({"gamma": 1, "kf_measurement_noise": 2, "min_keypoints": 4})
+    assert type(cfg.gamma) is float and type(cfg.kf_measurement_noise) is float
+    assert type(cfg.min_keypoints) is int
 
 
 def test_a_ghost_seen_by_one_camera_is_not_confirmed() -> None:
@@ -238,3 +243,49 @@ def test_warm_up_leaves_no_trace(stream: Stream) -> None:
         for x, y in zip(fa.bodies, fb.bodies, strict=True):
             np.testing.assert_array_equal(x.keypoints_m, y.keypoints_m)
     assert warm.stats == cold.stats
+
+
+def test_warm_up_runs_the_fit_whatever_the_filters(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Filters that would drop the synthetic detections do not make the warm-up skip the
+    IK: it relaxes them on its throwaway aggregator."""
+    import cometh.fusion.ik as ik
+    from cometh.fusion.warmup import warm_up
+
+    calls = []
+    real = ik.ik_fit
+
+    def counting(*args: object) -> None:
+        calls.append(1)
+        real(*args)
+
+    monkeypatch.setattr(ik, "ik_fit", counting)
+    warm_up(FusionConfig(min_confidence=0.95, min_keypoints=40, confirm_hits=50))
+    assert calls
+
+
+def test_an_arithmetic_error_in_the_update_is_contained(
+    stream: Stream, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A compiled kernel's ZeroDivisionError (numba raises it where numpy gives inf) makes
+    the bodies coast for that tick, logged, instead of ending the stream."""
+    import cometh.fusion.aggregator as aggregator
+
+    def fail(*args: object) -> None:
+        raise ZeroDivisionError("division by zero")
+
+    agg = Aggregator(rig=stream.rig, config={"warm_up": False})
+    *before, last = stream.ticks
+    ids: list[int] = []
+    i = 0
+    for t in stream.ticks:
+        if t == last:  # the last tick's update fails
+            monkeypatch.setattr(aggregator, "correct_states", fail)
+        while i < len(stream.messages) and stream.messages[i].timestamp <= t + 1e-9:
+            agg.add(stream.messages[i])
+            i += 1
+        with caplog.at_level(logging.WARNING, logger="cometh.fusion"):
+            frame = agg.step(t)
+        if t == before[-1]:
+            ids = [b.id for b in frame.bodies]
+    assert len(ids) == 2 and [b.id for b in frame.bodies] == ids
+    assert "coasting" in caplog.text

@@ -207,3 +207,11 @@ def test_a_body_whose_qp_fails_is_refitted_by_the_fallback(monkeypatch: pytest.M
     got = solve_ik_batch(bodies, q0, ls, targets, weights, dt_s=dt_s)
     np.testing.assert_allclose(got.q, expected.q, atol=1e-9)
     np.testing.assert_array_equal(got.iterations, expected.iterations)
+
+
+def test_an_empty_batch_gives_an_empty_result() -> None:
+    body = BodyModel()
+    ls = body.landmark_set("body12")
+    res = solve_ik_batch([], np.zeros((0, body.nq)), ls, np.zeros((0, 12, 3)), np.zeros((0, 12)),
+                         dt_s=np.zeros(0))  # fmt: skip
+    assert res.q.shape == (0, body.nq) and res.iterations.shape == (0,)

@@ -88,9 +88,10 @@ def test_shapes_are_checked_and_empty_batches_work() -> None:
     assert empty.positions_m.shape == (0, 12, 3)
 
 
-@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-5, 3e-3, 1e-2, 0.1, 1.0, 3.0])
+@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-5, 3e-3, 6e-3, 0.1, 0.29, 0.35, 1.0, 3.0])
 def test_integrate_and_difference_match_pinocchio(scale: float) -> None:
-    """Every step size, through the series (θ < 10⁻²) and closed forms and beyond θ = π."""
+    """Every step size (θ ≈ 1.7 × scale), through the series and closed forms, across
+    their switches (θ = 0.5, 0.6), and beyond θ = π."""
     bodies = _bodies()
     rng = np.random.default_rng(11)
     for seed in range(5):
@@ -101,7 +102,7 @@ def test_integrate_and_difference_match_pinocchio(scale: float) -> None:
         np.testing.assert_allclose(q1, ref, rtol=0, atol=1e-13)
         back = difference_batch(bodies, qs, q1)
         ref_back = np.stack([pin.difference(b.model, qs[i], q1[i]) for i, b in enumerate(bodies)])
-        np.testing.assert_allclose(back, ref_back, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(back, ref_back, rtol=0, atol=1e-13)
         short = np.linalg.norm(dq[:, 3:6], axis=1) < 3.0  # below π: q ⊕ v ⊖ q = v
         np.testing.assert_allclose(back[short], dq[short], rtol=0, atol=1e-12)
 
@@ -132,3 +133,33 @@ def test_root_step_is_the_se3_exponential(v: list[float], quat: list[float]) -> 
     np.testing.assert_array_equal(q1[7:], q[7:])
     back = difference_batch([body], q[None], q1[None])[0]
     np.testing.assert_allclose(back[:6], pin.log6(M0.actInv(M1)).vector, atol=1e-11)
+
+
+def test_exponential_coefficients_against_60_digit_arithmetic() -> None:
+    """a = (1 − cos θ)/θ², b = (θ − sin θ)/θ³, c = (1 − (θ/2)cot(θ/2))/θ² of the SE(3)
+    exp and log, against Taylor sums in 60-digit decimals, on both sides of each switch."""
+    from decimal import Decimal, localcontext
+
+    from cometh.model.kernels import _coef_b, _coef_c, _sinc_half
+
+    def sin_cos(x: Decimal) -> tuple[Decimal, Decimal]:
+        out = []
+        for start in (x, Decimal(1)):
+            total, term, n = Decimal(0), start, 1 if start is x else 0
+            while abs(term) > Decimal(10) ** -58:
+                total += term
+                term = -term * x * x / ((n + 1) * (n + 2))
+                n += 2
+            out.append(total)
+        return out[0], out[1]
+
+    with localcontext() as ctx:
+        ctx.prec = 60
+        for th in [*np.geomspace(1e-9, 3.1, 300), 0.5 - 1e-12, 0.5, 0.6 - 1e-12, 0.6]:
+            x, t2 = Decimal(float(th)), float(th) ** 2
+            s, c = sin_cos(x)
+            sh, ch = sin_cos(x / 2)
+            ref = ((1 - c) / (x * x), (x - s) / (x * x * x), (1 - x / 2 * ch / sh) / (x * x))
+            got = (0.5 * _sinc_half(th) ** 2, _coef_b(th, t2), _coef_c(th, t2))
+            for g, r in zip(got, ref, strict=True):
+                assert abs((Decimal(g) - r) / r) < Decimal("1e-14"), (th, g, r)

@@ -245,7 +245,7 @@ class Aggregator:
             ]
         try:
             self._create_tracks(obs, leftovers, t)
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
             log.warning("new bodies at %.3f s not created (%s)", t, exc)
         self._life_cycle(t)
         self._last_frame = self._output(t)
@@ -303,12 +303,12 @@ class Aggregator:
         try:
             self._update_batch(order, assigned, obs, kin, t)
             return
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
             log.warning("batched update at %.3f s failed (%s); updating body by body", t, exc)
         for b in order:
             try:
                 self._update_batch([b], assigned, obs, kin, t)
-            except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
                 log.warning("body %d: update failed (%s); coasting", self._tracks[b].id, exc)
 
     def _update_batch(

@@ -156,6 +156,9 @@ class FusionConfig:
                 raise ConfigError(f"config field {name!r} must be a number, got {v!r}")
             if v < 0 or (v == 0 and name not in ("min_confidence", "min_keypoints", "ik_prior")):
                 raise ConfigError(f"config field {name!r} must be positive, got {v!r}")
+        for f in fields(self):  # 1 and 1.0 alike (JSON): one compiled kernel per signature
+            if f.type == "float":
+                object.__setattr__(self, f.name, float(getattr(self, f.name)))
         if self.weighting not in ("noise", "identity"):
             raise ConfigError(f"weighting must be 'noise' or 'identity', got {self.weighting!r}")
         if self.qp_solver not in ("active-set", "daqp"):

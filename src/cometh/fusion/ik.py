@@ -164,7 +164,8 @@ def solve_ik_batch(
         placements_m: the models' placements stacked (see :func:`fk_batch`), if at hand.
     """
     n_b = len(models)
-    q = np.array(q0, dtype=float).reshape(n_b, -1)
+    q = np.array(q0, dtype=float)
+    q = q.reshape(n_b, q.shape[-1])
     T = np.ascontiguousarray(targets_m, dtype=float)
     w = np.ascontiguousarray(weights, dtype=float)
     kin = start if start is not None else fk_batch(models, q, landmarks, jacobians=True)

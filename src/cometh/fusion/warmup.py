@@ -34,17 +34,19 @@ def warm_up(config: FusionConfig, template: BodyModel | None = None) -> None:
     when ``None``); deterministic, with no effect outside its own objects."""
     from cometh.fusion.aggregator import Aggregator  # the aggregator calls this module
 
-    cfg = config.replace(warm_up=False)
+    # Filters that would drop the synthetic detections, and a long confirmation, relaxed:
+    # the kernels depend on the types of the settings, not on their values.
+    cfg = config.replace(warm_up=False, min_confidence=0.0, min_keypoints=0, confirm_hits=2)
     agg = Aggregator(rig=None, config=cfg)
     body = BodyModel(cfg.default_height_m) if template is None else template.copy()
     layout = get_layout(cfg.layout)
     truth = body.keypoints(body.configuration(position_m=[0.0, 2.0, 0.95]), layout)
     rng = np.random.default_rng(0)
-    for k in range(max(cfg.confirm_hits, 3) + 2):  # a birth, its confirmation, rescales
+    for k in range(5):  # a birth, its confirmation, rescales
         t = k / _RATE_HZ
         for device in ("warm-up-a", "warm-up-b"):
             kp = truth + rng.normal(0.0, 0.01, truth.shape)
-            det = Detection(kp, np.full(len(layout), 0.9))
+            det = Detection(kp, np.ones(len(layout)))
             agg.add(Message(device=device, timestamp=t, layout=layout.name, detections=[det]))
         agg.step(t)
     # The fallback's path: the fit as a loop over batched kernels (QPs by the batch solver).

@@ -22,9 +22,16 @@ free flyer (tangent = linear and angular velocity in the pelvis frame) ``R_k e_i
 coordinate adds, a free flyer moves on SE(3) in its own frame, ``M₁ = M₀ exp(v)`` and
 ``v = log(M₀⁻¹ M₁)`` (Sola, Deray & Atchuthan 2018, "A micro Lie theory for state
 estimation in robotics", arXiv:1812.01537, eqs. 156-174). With θ = ‖ω‖ and
-``V(ω) = I + (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²``, ``exp(ν, ω) =
-(Exp(ω), V(ω) ν)``, and ``V(ω)⁻¹ = I − ½[ω]× + (1/θ²)(1 − θ sin θ / (2(1 − cos θ)))
-[ω]×²``; below θ = 10⁻² the coefficients are their Taylor series (error < 10⁻¹⁶).
+``V(ω) = I + a [ω]× + b [ω]×²``, ``exp(ν, ω) = (Exp(ω), V(ω) ν)`` and
+``V(ω)⁻¹ = I − ½[ω]× + c [ω]×²``, where
+
+    a = (1 − cos θ)/θ² = ½ (sin(θ/2) / (θ/2))²,   b = (θ − sin θ)/θ³,
+    c = (1 − (θ/2) cot(θ/2)) / θ²;
+
+a is evaluated in its half-angle form (no cancellation), b and c, which cancel for small
+θ, by their Taylor series below θ = 0.5 (b) and 0.6 (c), truncated after the terms in
+θ¹⁰ and θ¹² (relative error below 10⁻¹⁴ on each side of the switch, checked against
+60-digit arithmetic).
 """
 
 from __future__ import annotations
@@ -35,7 +42,39 @@ from numpy.typing import NDArray
 
 __all__ = ["difference_kernel", "fk_kernel", "integrate_kernel", "ring_append"]
 
-_SMALL = 1e-2  # below this angle (rad), series replace the closed forms
+_B_SERIES = 0.5  # below these angles (rad), b and c are evaluated by their series
+_C_SERIES = 0.6
+
+
+@numba.njit(cache=True, inline="always")
+def _sinc_half(th: float) -> float:  # pragma: no cover - compiled
+    """sin(θ/2) / (θ/2)."""
+    h = 0.5 * th
+    return np.sin(h) / h if h > 1e-8 else 1.0 - h * h / 6.0
+
+
+@numba.njit(cache=True, inline="always")
+def _coef_b(th: float, t2: float) -> float:  # pragma: no cover - compiled
+    """(θ − sin θ)/θ³."""
+    if th >= _B_SERIES:
+        return (th - np.sin(th)) / (t2 * th)
+    # 1/3! − θ²/5! + θ⁴/7! − θ⁶/9! + θ⁸/11! − θ¹⁰/13!
+    p = -1.0 / 6227020800.0
+    for d in (39916800.0, -362880.0, 5040.0, -120.0, 6.0):
+        p = p * t2 + 1.0 / d
+    return p
+
+
+@numba.njit(cache=True, inline="always")
+def _coef_c(th: float, t2: float) -> float:  # pragma: no cover - compiled
+    """(1 − (θ/2) cot(θ/2)) / θ² (the series from x cot x = Σ (−4)ⁿ B₂ₙ x²ⁿ / (2n)!)."""
+    if th >= _C_SERIES:
+        h = 0.5 * th
+        return (1.0 - h * np.cos(h) / np.sin(h)) / t2
+    p = 1.0 / 74724249600.0
+    for d in (1307674368000.0 / 691.0, 47900160.0, 1209600.0, 30240.0, 720.0, 12.0):
+        p = p * t2 + 1.0 / d
+    return p
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -217,14 +256,10 @@ def integrate_kernel(
             wx, wy, wz = v[b, k + 3], v[b, k + 4], v[b, k + 5]
             t2 = wx * wx + wy * wy + wz * wz
             th = np.sqrt(t2)
-            if th < _SMALL:
-                a = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
-                c = 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
-                s = 0.5 - t2 / 48.0 + t2 * t2 / 3840.0  # sin(θ/2)/θ
-            else:
-                a = (1.0 - np.cos(th)) / t2
-                c = (th - np.sin(th)) / (t2 * th)
-                s = np.sin(0.5 * th) / th
+            sh = _sinc_half(th)
+            a = 0.5 * sh * sh
+            c = _coef_b(th, t2)
+            s = 0.5 * sh  # sin(θ/2)/θ
             u[0], u[1], u[2] = v[b, k], v[b, k + 1], v[b, k + 2]
             _skew2(wx, wy, wz, a, c, u, d)  # V(ω) ν
             x0, y0, z0, w0 = q[b, i + 3], q[b, i + 4], q[b, i + 5], q[b, i + 6]
@@ -280,10 +315,7 @@ def difference_kernel(
             wx, wy, wz = rx * f, ry * f, rz * f  # Log of the relative rotation
             t2 = wx * wx + wy * wy + wz * wz
             th = np.sqrt(t2)
-            if th < _SMALL:
-                c = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
-            else:
-                c = (1.0 - th * np.sin(th) / (2.0 * (1.0 - np.cos(th)))) / t2
+            c = _coef_c(th, t2)
             for r in range(3):
                 d[r] = q1[b, i + r] - q0[b, i + r]
             _rotate(-x0, -y0, -z0, w0, d, u)  # R₀ᵀ (t₁ − t₀)

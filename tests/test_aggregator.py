@@ -267,7 +267,8 @@ def test_an_arithmetic_error_in_the_update_is_contained(
     stream: Stream, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
     """A compiled kernel's ZeroDivisionError (numba raises it where numpy gives inf) makes
-    the bodies coast for that tick, logged, instead of ending the stream."""
+    the bodies coast for that tick, logged, instead of ending the stream; the failed
+    update commits nothing (no hit, no height sample, no count, no state)."""
     import cometh.fusion.aggregator as aggregator
 
     def fail(*args: object) -> None:
@@ -280,6 +281,9 @@ def test_an_arithmetic_error_in_the_update_is_contained(
     for t in stream.ticks:
         if t == last:  # the last tick's update fails
             monkeypatch.setattr(aggregator, "correct_states", fail)
+            hits = [tr.hits for tr in agg.tracks]
+            samples = [tr.heights.samples("thigh").size for tr in agg.tracks]
+            used, q = agg.stats.detections_used, agg._states.q.copy()
         while i < len(stream.messages) and stream.messages[i].timestamp <= t + 1e-9:
             agg.add(stream.messages[i])
             i += 1
@@ -289,3 +293,6 @@ def test_an_arithmetic_error_in_the_update_is_contained(
             ids = [b.id for b in frame.bodies]
     assert len(ids) == 2 and [b.id for b in frame.bodies] == ids
     assert "coasting" in caplog.text
+    assert [tr.hits for tr in agg.tracks] == hits and agg.stats.detections_used == used
+    assert [tr.heights.samples("thigh").size for tr in agg.tracks] == samples
+    assert not np.array_equal(agg._states.q, q)  # the prediction moved on, uncorrected

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cometh.errors import CometError, ConfigError
+from cometh.errors import CometError, ConfigError, ModelError
 from cometh.fusion.association import group_detections
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.geometry import in_view, initial_configuration
@@ -245,7 +245,7 @@ class Aggregator:
             ]
         try:
             self._create_tracks(obs, leftovers, t)
-        except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError, ModelError) as exc:
             log.warning("new bodies at %.3f s not created (%s)", t, exc)
         self._life_cycle(t)
         self._last_frame = self._output(t)
@@ -303,12 +303,12 @@ class Aggregator:
         try:
             self._update_batch(order, assigned, obs, kin, t)
             return
-        except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError, ModelError) as exc:
             log.warning("batched update at %.3f s failed (%s); updating body by body", t, exc)
         for b in order:
             try:
                 self._update_batch([b], assigned, obs, kin, t)
-            except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+            except (np.linalg.LinAlgError, ValueError, ArithmeticError, ModelError) as exc:
                 log.warning("body %d: update failed (%s); coasting", self._tracks[b].id, exc)
 
     def _update_batch(
@@ -329,42 +329,47 @@ class Aggregator:
             obs.keypoints_m[rows], obs.weights[rows], owner, pred, confirmed,
             np.array([tr.body.height_m for tr in tracks]), self._names, self._bones, cfg,
         )  # fmt: skip
+        seen = merged.weights > 0
+        fit = np.flatnonzero(seen.any(axis=1))
+        fitted_tracks = [tracks[i] for i in fit.tolist()]
+        sel = [order[i] for i in fit.tolist()]
+        st = self._states
+        # Every body, in order (the usual tick): views instead of fancy-indexed copies.
+        fitted: slice | list[int] = slice(None) if sel == list(range(len(st.q))) else sel
+        if fit.size:
+            models = [tr.body for tr in fitted_tracks]
+            dt = np.array([max(t - tr.last_seen_s, 1e-3) for tr in fitted_tracks])  # since fit
+            assert kin.jacobians is not None
+            ik = solve_ik_batch(
+                models, st.q[fitted], self._lset, merged.targets_m[fit], merged.weights[fit],
+                dt_s=dt, damping=cfg.damping, prior=cfg.ik_prior, gamma=cfg.gamma,
+                velocity_scale=cfg.velocity_limit_scale, max_iterations=cfg.ik_max_iterations,
+                tolerance_m=cfg.ik_tolerance_m, warm=st.active[fitted],
+                start=KinematicsBatch(kin.positions_m[fitted], kin.jacobians[fitted]),
+                model_stop=cfg.ik_model_stop, solver=cfg.qp_solver,
+                placements_m=st.placed_m[fitted],
+            )  # fmt: skip
+            lim, tree = models[0], models[0].tree
+            q, kx, kP, active = st.q.copy(), st.kf_x.copy(), st.kf_P.copy(), st.active.copy()
+            correct_states(
+                q, kx, kP, active, np.array(sel, dtype=np.int64), ik.q, ik.active,
+                ik.information, cfg.kf_measurement_noise, cfg.kf_adaptive, lim.lower_rad,
+                lim.upper_rad, tree.free, tree.idx_q, tree.idx_v,
+            )  # fmt: skip  # kalman.update of q_fit ⊖ q, then q ← clip(q ⊕ x₀)
+        # Nothing above changed the aggregator: a failure leaves it as it was (the caller
+        # then retries body by body). From here on, the tick's results are committed.
+        if fit.size:
+            st.q, st.kf_x, st.kf_P, st.active = q, kx, kP, active
+            st.observed_s[fitted] = np.where(seen[fit], t, st.observed_s[fitted])
         self.stats.swaps_corrected += merged.swaps
         self.stats.keypoints_removed += merged.removed
         self.stats.detections_used += len(rows)
         for i, tr in enumerate(tracks):
             if tr.hits < 60 or tr.hits % 5 == 0:  # the window fills fast, then refreshes slowly
                 tr.heights.add_many(merged.cleaned_m[owner == i])
-        seen = merged.weights > 0
-        fit = np.flatnonzero(seen.any(axis=1))
-        if fit.size == 0:
-            return
-        tracks = [tracks[i] for i in fit.tolist()]
-        models = [tr.body for tr in tracks]
-        dt = np.array([max(t - tr.last_seen_s, 1e-3) for tr in tracks])  # since the last fit
-        for tr in tracks:
+        for tr in fitted_tracks:
             tr.hits += 1
             tr.last_seen_s = t
-        sel = [order[i] for i in fit.tolist()]
-        st = self._states
-        # Every body, in order (the usual tick): views instead of fancy-indexed copies.
-        fitted: slice | list[int] = slice(None) if sel == list(range(len(st.q))) else sel
-        st.observed_s[fitted] = np.where(seen[fit], t, st.observed_s[fitted])
-        assert kin.jacobians is not None
-        ik = solve_ik_batch(
-            models, st.q[fitted], self._lset, merged.targets_m[fit], merged.weights[fit], dt_s=dt,
-            damping=cfg.damping, prior=cfg.ik_prior, gamma=cfg.gamma,
-            velocity_scale=cfg.velocity_limit_scale, max_iterations=cfg.ik_max_iterations,
-            tolerance_m=cfg.ik_tolerance_m, warm=st.active[fitted],
-            start=KinematicsBatch(kin.positions_m[fitted], kin.jacobians[fitted]),
-            model_stop=cfg.ik_model_stop, solver=cfg.qp_solver, placements_m=st.placed_m[fitted],
-        )  # fmt: skip
-        lim, tree = models[0], models[0].tree
-        correct_states(
-            st.q, st.kf_x, st.kf_P, st.active, np.array(sel, dtype=np.int64), ik.q, ik.active,
-            ik.information, cfg.kf_measurement_noise, cfg.kf_adaptive, lim.lower_rad,
-            lim.upper_rad, tree.free, tree.idx_q, tree.idx_v,
-        )  # fmt: skip  # kalman.update of q_fit ⊖ q, then q ← clip(q ⊕ x₀)
 
     def _rescale(self, tr: Track) -> None:
         est = tr.heights.estimate()

@@ -25,11 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cometh.errors import CometError, ConfigError, ModelError
-from cometh.fusion.association import group_detections
+from cometh.fusion.births import births
 from cometh.fusion.config import FusionConfig
-from cometh.fusion.geometry import in_view, initial_configuration
-from cometh.fusion.ik import solve_ik, solve_ik_batch
-from cometh.fusion.kalman import initial_state
+from cometh.fusion.geometry import in_view
+from cometh.fusion.ik import solve_ik_batch
 from cometh.fusion.kernels import (
     assign_by_group,
     ca_predict,
@@ -46,7 +45,7 @@ from cometh.fusion.track import BodyStates, Track, TrackStatus
 from cometh.fusion.warmup import warm_up
 from cometh.io import Body, Frame, Message, Rig, coerce_rig, parse_message
 from cometh.layouts import Layout, get_layout
-from cometh.model import BodyModel, HeightEstimator, LandmarkSet, estimate_height
+from cometh.model import BodyModel, LandmarkSet
 from cometh.model.batch import KinematicsBatch, fk_batch, integrate_batch
 
 __all__ = ["Aggregator", "AggregatorStats"]
@@ -386,47 +385,19 @@ class Aggregator:
 
     # ------------------------------------------------------------ births, deaths
     def _create_tracks(self, obs: Observations, leftovers: list[int], t: float) -> None:
-        cfg = self.config
-        if not leftovers:
-            return
-        groups = group_detections(
-            [obs.keypoints_m[j] for j in leftovers],
-            [obs.devices[j] for j in leftovers],
-            cfg.new_body_gate_m,
-        )
-        for g in groups:
-            members = [leftovers[i] for i in g]
-            w = obs.weights[members]
-            x = np.where(np.isfinite(obs.keypoints_m[members]), obs.keypoints_m[members], 0.0)
-            wsum = w.sum(axis=0)
-            seen = wsum > 0
-            if seen.sum() < max(cfg.min_keypoints, 1):
-                continue
-            mean = np.full((len(self._names), 3), np.nan)
-            mean[seen] = (x * w[:, :, None]).sum(axis=0)[seen] / wsum[seen, None]
-            est = estimate_height(mean, self._layout_int, clip=cfg.scale_clip)
-            body = self._template.copy()  # far cheaper than building a model
-            body.set_height(est.height_m if est.valid else cfg.default_height_m)
-            q0 = initial_configuration(body, mean, self._names)
-            ik = solve_ik(
-                body, q0, self._lset, np.where(seen[:, None], mean, 0.0), wsum, dt_s=None,
-                damping=cfg.damping, gamma=cfg.gamma,
-                max_iterations=cfg.ik_max_iterations, tolerance_m=cfg.ik_tolerance_m,
-                solver=cfg.qp_solver,
-            )  # fmt: skip
-            heights = HeightEstimator(
-                self._layout_int, window=cfg.height_window, clip=cfg.scale_clip
-            )
-            heights.add(mean)
-            kf = initial_state(np.zeros(body.nv))
-            self._states.append(ik.q, kf.x, kf.P, np.where(seen, t, -np.inf), body.placements_m)
-            tr = Track(id=self._next_id, body=body, heights=heights, t_s=t, born_s=t, last_seen_s=t)
-            if cfg.confirm_hits <= 1:
+        """Register the bodies the leftover detections start (:func:`births`)."""
+        for new in births(obs, leftovers, self._template, self._lset, self._layout_int,
+                          self.config):  # fmt: skip
+            observed = np.where(new.seen, t, -np.inf)
+            self._states.append(new.q, new.kalman.x, new.kalman.P, observed, new.body.placements_m)
+            tr = Track(id=self._next_id, body=new.body, heights=new.heights, t_s=t, born_s=t,
+                       last_seen_s=t)  # fmt: skip
+            if self.config.confirm_hits <= 1:
                 tr.status = TrackStatus.CONFIRMED
             self._next_id += 1
             self._tracks.append(tr)
             self.stats.bodies_created += 1
-            log.debug("body %d born at %.3f from %d detection(s)", tr.id, t, len(members))
+            log.debug("body %d born at %.3f from %d detection(s)", tr.id, t, new.detections)
 
     def _life_cycle(self, t: float) -> None:
         cfg = self.config

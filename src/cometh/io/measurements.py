@@ -3,12 +3,19 @@
 Line schema::
 
     {"device": str, "timestamp": float, "layout": str,
-     "detections": [{"keypoints": [[x, y, z] | null, ...], "confidence": [float, ...]}]}
+     "detections": [{"keypoints": [[x, y, z] | null, ...], "confidence": [float, ...],
+                     "descriptor": [float, ...]}]}
 
-World frame, z up, metres, seconds. ``confidence`` is optional; an empty
-``detections`` list means the device saw nobody. A keypoint whose coordinates or
+World frame, z up, metres, seconds. ``confidence`` and ``descriptor`` are optional; an
+empty ``detections`` list means the device saw nobody. A keypoint whose coordinates or
 confidence are ``NaN``/``Infinity`` is read as missing (NaN row, confidence 0) and
 counted in ``ctx.nonfinite``; unknown fields are ignored.
+
+``descriptor`` is an appearance vector of the detected person (a colour histogram, a
+re-identification embedding): 1 to :data:`MAX_DESCRIPTOR_DIM` finite numbers, kept as
+sent (the fuser normalises it). Unlike a keypoint, a descriptor cannot be partly
+missing, so a non-finite entry, a wrong type, an empty or too long list is a
+:class:`~cometh.errors.FormatError` naming the field, like any other bad field.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ from cometh.io._jsonl import (
 )
 
 __all__ = [
+    "MAX_DESCRIPTOR_DIM",
     "Detection",
     "MeasurementWriter",
     "Message",
@@ -45,6 +53,9 @@ __all__ = [
     "read_measurements",
     "write_measurements",
 ]
+
+MAX_DESCRIPTOR_DIM = 1024
+"""Longest accepted ``descriptor`` (entries)."""
 
 
 @dataclass
@@ -54,18 +65,56 @@ class Detection:
     Attributes:
         keypoints_m: (K, 3) world positions in metres; NaN rows are missing keypoints.
         confidence: (K,) scores in [0, 1], or ``None`` when the device sends none.
+        descriptor: (D,) appearance vector, 1 <= D <= :data:`MAX_DESCRIPTOR_DIM`, finite,
+            any scale (the fuser L2-normalises it), or ``None`` when the device sends none.
     """
 
     keypoints_m: NDArray[np.float64]
     confidence: NDArray[np.float64] | None = None
+    descriptor: NDArray[np.float64] | None = None
 
     def to_obj(self) -> dict[str, Any]:
-        """The JSON object; a non-finite keypoint or confidence is written ``null`` / 0."""
+        """The JSON object; a non-finite keypoint or confidence is written ``null`` / 0.
+
+        Raises:
+            ValueError: a descriptor that is not a non-empty 1-D array of at most
+                :data:`MAX_DESCRIPTOR_DIM` finite numbers (it cannot be written in part).
+        """
         kps, conf = keypoints_to_json(self.keypoints_m, self.confidence)
         obj: dict[str, Any] = {"keypoints": kps}
         if conf is not None:
             obj["confidence"] = conf
+        if self.descriptor is not None:
+            obj["descriptor"] = _descriptor_to_json(self.descriptor)
         return obj
+
+
+def _descriptor_to_json(descriptor: NDArray[np.floating]) -> list[float]:
+    """A descriptor as written: a list of floats.
+
+    Raises:
+        ValueError: not a 1-D array of 1 to :data:`MAX_DESCRIPTOR_DIM` finite numbers.
+    """
+    d = np.asarray(descriptor, dtype=float)
+    if d.ndim != 1 or not 1 <= d.size <= MAX_DESCRIPTOR_DIM:
+        raise ValueError(
+            f"a descriptor must be 1-D with 1 to {MAX_DESCRIPTOR_DIM} entries, got shape {d.shape}"
+        )
+    if not np.isfinite(d).all():
+        raise ValueError("a descriptor must hold finite numbers only")
+    return [float(x) for x in d]
+
+
+def _as_descriptor(v: Any, ctx: Ctx, field: str) -> NDArray[np.float64]:
+    """1 to :data:`MAX_DESCRIPTOR_DIM` finite numbers -> (D,) array.
+
+    Raises:
+        FormatError: naming ``field`` (and the index of a bad entry).
+    """
+    lst = as_list(v, ctx, field)
+    if not 1 <= len(lst) <= MAX_DESCRIPTOR_DIM:
+        raise ctx.error(field, f"expected 1 to {MAX_DESCRIPTOR_DIM} numbers, got {len(lst)}")
+    return np.array([as_float(c, ctx, f"{field}[{i}]") for i, c in enumerate(lst)])
 
 
 @dataclass
@@ -119,8 +168,10 @@ def parse_message(obj: Any, ctx: Ctx | None = None) -> Message:
             bad |= bad_conf
             kp[bad] = np.nan
             conf[bad] = 0.0
+        desc_raw = get(d, "descriptor", ctx, f + ".", required=False)
+        desc = None if desc_raw is None else _as_descriptor(desc_raw, ctx, f + ".descriptor")
         nonfinite += int(bad.sum())
-        dets.append(Detection(kp, conf))
+        dets.append(Detection(kp, conf, desc))
     ctx.nonfinite += nonfinite
     return Message(device, timestamp, layout.name, dets)
 

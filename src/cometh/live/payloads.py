@@ -1,7 +1,8 @@
 """Payloads on the wire: one JSON document per MQTT message (docs/live.md).
 
 A measurement payload is exactly one ``measurements.jsonl`` line (docs/formats.md), UTF-8;
-a tracks payload is one ``tracks.jsonl`` line. Decoding never raises anything but
+a tracks payload is one ``tracks.jsonl`` line. Every field of a line travels, including a
+detection's optional appearance ``descriptor``. Decoding never raises anything but
 :class:`PayloadError`, whose ``reason`` is one of :data:`PAYLOAD_DROP_REASONS`, so a
 network thread can count and skip whatever arrives.
 """
@@ -101,7 +102,11 @@ def encode_json(obj: Any) -> bytes:
 
 
 def message_payload(message: Message, extra: dict[str, Any] | None = None) -> bytes:
-    """A measurement payload; ``extra`` fields are appended (readers ignore them)."""
+    """A measurement payload; ``extra`` fields are appended (readers ignore them).
+
+    Raises:
+        ValueError: a detection's descriptor is not 1 to 1024 finite numbers.
+    """
     obj = message.to_obj()
     if extra:
         obj.update(extra)

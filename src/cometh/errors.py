@@ -16,7 +16,9 @@ __all__ = [
     "FormatError",
     "LayoutError",
     "ModelError",
+    "ReidError",
     "SolverError",
+    "UnknownIdError",
 ]
 
 
@@ -79,6 +81,18 @@ class FormatError(CometError, ValueError):
         where = source if line is None else f"{source}:{line}"
         what = f" field '{field}':" if field else ""
         super().__init__(f"{where}:{what} {problem}")
+
+
+class ReidError(CometError, ValueError):
+    """Bad input to the re-identification gallery: a signature, position, velocity or
+    time of the wrong shape or not finite, or an id the gallery already holds."""
+
+
+class UnknownIdError(CometError, KeyError):
+    """An id that is not (or no longer) held, e.g. by the re-identification gallery."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; we do not want that.
+        return str(self.args[0]) if self.args else ""
 
 
 def choices(options: Iterable[str]) -> str:

@@ -1,4 +1,5 @@
-"""``cometh evaluate``: score tracks against ground truth (HOTA, CLEAR, IDF1, MPJPE, PCK).
+"""``cometh evaluate``: score tracks against ground truth (HOTA, CLEAR, IDF1, id switches by
+kind, MPJPE, PCK).
 
 Both files may be in any registered layout; they are converted to ``--layout`` by
 keypoint name. Frames pair by timestamp (nearest within ``--tolerance`` seconds); a truth
@@ -86,6 +87,14 @@ def _pct(x: float) -> str:
     return "-" if math.isnan(x) else f"{100.0 * x:.2f}"
 
 
+def _rate(x: float) -> str:
+    return "-" if math.isnan(x) else f"{x:.3f}"
+
+
+def _minutes(x: float) -> str:
+    return "unknown" if math.isnan(x) else f"{x:.2f}"
+
+
 def _row(cells: list[str], width: int = 8) -> str:
     return "".join(c.rjust(width) for c in cells).rstrip() + "\n"
 
@@ -93,6 +102,7 @@ def _row(cells: list[str], width: int = 8) -> str:
 def format_table(result: EvaluationResult, *, per_joint: bool, per_alpha: bool) -> str:
     """The human-readable report: fractions in percent, distances in centimetres."""
     h, c, i, p, f = result.hota, result.clear, result.identity, result.pose, result.frames
+    e = result.id_events
     lines = [
         f"{_TITLES[result.metric]}; layout {result.layout}, "
         f"zero distance {result.zero_distance_m:g} m, tolerance {result.tolerance_s:g} s\n",
@@ -132,6 +142,15 @@ def format_table(result: EvaluationResult, *, per_joint: bool, per_alpha: bool) 
         ),
         _row(["IDF1", "IDP", "IDR", "IDTP", "IDFP", "IDFN"]),
         _row([_pct(i.idf1), _pct(i.idp), _pct(i.idr), str(i.idtp), str(i.idfp), str(i.idfn)]),
+        f"IDSW by kind over {_minutes(e.person_minutes)} person-minutes "
+        "(transfer: an id another person had; new: a fresh id; return: the person's own):\n",
+        _row(["transfer", "new", "return", "inherit", "shared", "IDSW/min", "xfer/min"], 10),
+        _row(
+            [str(v) for v in (e.wrong_transfers, e.new_ids, e.returns, e.inherited)]
+            + [str(e.shared_output_ids)]
+            + [_rate(e.per_minute(v)) for v in (e.id_changes, e.wrong_transfers)],
+            10,
+        ),
         "\n",
         f"pose over {p.num_pairs} matched person-frames (standard HOTA matches, α = 0.5):\n",
         _row(["MPJPE"] + [f"PCK@{100 * t:g}cm" for t in p.pck_thresholds_m], width=10),

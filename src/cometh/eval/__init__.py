@@ -1,7 +1,8 @@
 """Evaluation of tracker output against ground truth (docs/evaluation.md).
 
 Standard HOTA (Luiten et al. 2021, as TrackEval computes it) with a skeleton similarity,
-the COMETH paper's HOTA variant, CLEAR MOT, identity metrics and keypoint accuracy.
+the COMETH paper's HOTA variant, CLEAR MOT, identity metrics, identity switches by kind
+(wrong transfers, new ids, returns) and keypoint accuracy.
 :func:`evaluate` runs them all; the modules hold one metric each and take a
 :class:`ScoredSequence` (ids and similarity per time step), so any similarity can be
 scored.
@@ -24,6 +25,13 @@ from cometh.eval.pose import PCK_THRESHOLDS_M, PoseResult, pose_accuracy
 from cometh.eval.scored import ScoredSequence
 from cometh.eval.sequence import EvalSequence, FrameSummary, build_sequence
 from cometh.eval.similarity import keypoint_distances, mpjpe_matrix, similarity_matrix
+from cometh.eval.transfers import (
+    IdentityEvents,
+    IdTransfer,
+    StepMatches,
+    clear_matches,
+    identity_events,
+)
 
 __all__ = [
     "METRICS",
@@ -37,16 +45,21 @@ __all__ = [
     "FrameSummary",
     "HotaMatches",
     "HotaResult",
+    "IdTransfer",
+    "IdentityEvents",
     "IdentityResult",
     "PoseResult",
     "ScoredSequence",
+    "StepMatches",
     "build_sequence",
     "clear",
+    "clear_matches",
     "evaluate",
     "hota",
     "hota_from_matches",
     "hota_matches",
     "identity",
+    "identity_events",
     "keypoint_distances",
     "mpjpe_matrix",
     "pair_frames",

@@ -5,7 +5,8 @@ The steps (each its own module):
 1. :func:`~cometh.eval.sequence.build_sequence`: convert both to one layout by keypoint
    name, pair frames by timestamp, compute the skeleton similarity per step.
 2. HOTA, standard (:mod:`~cometh.eval.hota`) or the paper's (:mod:`~cometh.eval.paper_hota`).
-3. CLEAR (:mod:`~cometh.eval.clear`) and Identity (:mod:`~cometh.eval.identity`) at 0.5.
+3. CLEAR (:mod:`~cometh.eval.clear`) and Identity (:mod:`~cometh.eval.identity`) at 0.5,
+   and CLEAR's id switches by kind (:mod:`~cometh.eval.transfers`).
 4. MPJPE and PCK (:mod:`~cometh.eval.pose`) over the standard-HOTA matches at α = 0.5.
 
 Only the HOTA block depends on ``metric``.
@@ -20,6 +21,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
+import numpy as np
+
 from cometh.errors import EvaluationError, choices
 from cometh.eval.clear import ClearResult, clear
 from cometh.eval.hota import HotaResult, hota_from_matches, hota_matches
@@ -27,6 +30,7 @@ from cometh.eval.identity import IdentityResult, identity
 from cometh.eval.paper_hota import paper_hota
 from cometh.eval.pose import PCK_THRESHOLDS_M, PoseResult, pose_accuracy
 from cometh.eval.sequence import EvalSequence, FrameSummary, build_sequence
+from cometh.eval.transfers import IdentityEvents, identity_events
 from cometh.io.tracks import Frame, read_tracks
 
 __all__ = ["METRICS", "EvaluationResult", "FrameSource", "evaluate", "score_sequence"]
@@ -63,6 +67,8 @@ class EvaluationResult:
         hota: HOTA, DetA, AssA, LocA, … per α and averaged, for ``metric``.
         clear: MOTA, MOTP, IDSW, Frag, FP and missed person-frames (threshold 0.5).
         identity: IDF1, IDP, IDR (threshold 0.5).
+        id_events: CLEAR's id switches as wrong transfers, new ids and returns, with
+            per-person-minute rates (threshold 0.5).
         pose: MPJPE and PCK over the standard-HOTA matches at α = 0.5.
         frames: what was paired and scored.
     """
@@ -75,6 +81,7 @@ class EvaluationResult:
     clear: ClearResult
     identity: IdentityResult
     pose: PoseResult
+    id_events: IdentityEvents
     frames: FrameSummary
 
     def to_dict(self, per_joint: bool = True) -> dict[str, Any]:
@@ -131,6 +138,7 @@ class EvaluationResult:
             "idtp": i.idtp,
             "idfp": i.idfp,
             "idfn": i.idfn,
+            **_id_events_dict(self.id_events),
             "mpjpe_m": _num(p.mpjpe_m),
             "pck": {f"{t:g}": _num(v) for t, v in zip(p.pck_thresholds_m, p.pck, strict=True)},
             "pose_pairs": p.num_pairs,
@@ -141,6 +149,53 @@ class EvaluationResult:
                 n: _num(v) for n, v in zip(p.keypoint_names, p.mpjpe_per_keypoint_m, strict=True)
             }
         return out
+
+
+def _id_events_dict(e: IdentityEvents) -> dict[str, Any]:
+    """The id-event keys of ``to_dict``: headline counts and rates, details under
+    ``id_events`` (ids are the files' body ids)."""
+    gl, tl = e.gt_labels.tolist(), e.tracker_labels.tolist()
+    return {
+        "id_changes": e.id_changes,
+        "wrong_transfers": e.wrong_transfers,
+        "new_ids": e.new_ids,
+        "id_returns": e.returns,
+        "inherited_ids": e.inherited,
+        "shared_output_ids": e.shared_output_ids,
+        "person_minutes": _num(e.person_minutes),
+        "id_changes_per_min": _num(e.per_minute(e.id_changes)),
+        "wrong_transfers_per_min": _num(e.per_minute(e.wrong_transfers)),
+        "new_ids_per_min": _num(e.per_minute(e.new_ids)),
+        "id_returns_per_min": _num(e.per_minute(e.returns)),
+        "id_events": {
+            "transfers": [
+                {
+                    "step": x.step,
+                    "output_id": tl[x.output_id],
+                    "from": gl[x.from_gt],
+                    "to": gl[x.to_gt],
+                }
+                for x in e.transfers
+            ],
+            "per_person": {
+                str(gl[g]): {
+                    "wrong_transfers": int(e.transfers_per_person[g]),
+                    "new_ids": int(e.new_ids_per_person[g]),
+                    "returns": int(e.returns_per_person[g]),
+                }
+                for g in range(len(gl))
+            },
+            "persons_per_output_id": {
+                str(tl[p]): int(n) for p, n in enumerate(e.persons_per_output_id.tolist())
+            },
+        },
+    }
+
+
+def _frame_dt_s(timestamps: Any) -> float | None:
+    """Median step of the truth timestamps (None with fewer than two frames)."""
+    t = np.asarray(timestamps, dtype=float)
+    return float(np.median(np.diff(t))) if t.size >= 2 else None
 
 
 def _check_metric(metric: str) -> Metric:
@@ -181,6 +236,12 @@ def score_sequence(
         clear=clear(s),
         identity=identity(s),
         pose=pose,
+        id_events=identity_events(
+            s,
+            _frame_dt_s(seq.timestamps),
+            gt_labels=seq.gt_labels,
+            tracker_labels=seq.tracker_labels,
+        ),
         frames=seq.frames,
     )
 

@@ -11,6 +11,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from cometh.fusion.appearance import blend, cosine_matrix, normalise
+from cometh.fusion.config import FusionConfig
+from cometh.fusion.preprocess import Observations, preprocess_messages
+from cometh.io import Detection, Message
 
 
 def _cos_direct(a: list[float], b: list[float]) -> float:
@@ -126,3 +129,97 @@ def test_blend_stays_unit_and_between_its_inputs(rows: np.ndarray, w: float) -> 
     c_md = float(m @ d)
     if c_md > -0.999:
         assert float(out @ m) >= c_md - 1e-9 and float(out @ d) >= c_md - 1e-9
+
+
+# -- pre-processing: Observations.descriptors
+
+
+def _msg(device: str, descs: list[object], *, sparse: tuple[int, ...] = ()) -> Message:
+    """A body12 message with one detection per entry of ``descs``; detections listed in
+    ``sparse`` have too few keypoints to be kept."""
+    rng = np.random.default_rng(len(descs) + len(device))
+    dets = []
+    for j, d in enumerate(descs):
+        kp = rng.uniform(-1.0, 1.0, (12, 3)) + np.array([0.0, 0.0, 1.0])
+        if j in sparse:
+            kp[2:] = np.nan
+        dets.append(Detection(kp, None, None if d is None else d))  # type: ignore[arg-type]
+    return Message(device, 0.0, "body12", dets)
+
+
+def _pre(msgs: list[Message], descriptor_dim: int | None = None) -> Observations:
+    cfg = FusionConfig(min_keypoints=3)
+    return preprocess_messages(
+        msgs, [None] * len(msgs), cfg, [np.arange(12)] * len(msgs), 12,
+        descriptor_dim=descriptor_dim,
+    )  # fmt: skip
+
+
+def test_messages_without_descriptors_give_an_m_by_0_array() -> None:
+    obs = _pre([_msg("a", [None, None]), _msg("b", [None])])
+    assert obs.descriptors.shape == (3, 0) and obs.descriptor_dim == 0
+    assert obs.descriptor_rejects == 0
+    assert Observations.empty(12).descriptors.shape == (0, 0)
+    # the positional constructor of existing callers still works
+    legacy = Observations(np.zeros((2, 12, 3)), np.zeros((2, 12)), ("a", "b"))
+    assert legacy.descriptors.shape == (2, 0)
+    with pytest.raises(ValueError, match=r"descriptors must be \(2, D\)"):
+        Observations(np.zeros((2, 12, 3)), np.zeros((2, 12)), ("a", "b"), 0, np.zeros((3, 4)))
+
+
+def test_descriptors_are_stacked_normalised_with_nan_rows_for_the_rest() -> None:
+    a = np.array([3.0, 0.0, 4.0, 0.0])
+    b = np.array([1.0, 1.0, 1.0, 1.0])
+    obs = _pre([_msg("a", [None, a]), _msg("b", [b, np.zeros(4), np.ones(3)])])
+    assert obs.descriptors.shape == (5, 4)
+    assert np.isnan(obs.descriptors[0]).all()
+    np.testing.assert_allclose(obs.descriptors[1], a / 5.0)
+    np.testing.assert_allclose(obs.descriptors[2], b / 2.0)
+    assert np.isnan(obs.descriptors[3]).all()  # zero: cannot be normalised
+    assert np.isnan(obs.descriptors[4]).all()  # width 3 != the first seen, 4
+    assert obs.descriptor_rejects == 2
+    ok = ~np.isnan(obs.descriptors).any(axis=1)
+    np.testing.assert_allclose(np.linalg.norm(obs.descriptors[ok], axis=1), 1.0)
+
+
+def test_dropped_detections_take_their_descriptor_rows_with_them() -> None:
+    d0, d1, d2 = np.eye(3)
+    obs = _pre([_msg("a", [d0, np.ones(5), d2], sparse=(1,)), _msg("b", [d1])])
+    assert obs.dropped == 1 and obs.devices == ("a", "a", "b")
+    # the dropped width-5 descriptor neither sets D nor counts as a reject
+    np.testing.assert_allclose(obs.descriptors, [d0, d2, d1])
+    assert obs.descriptor_rejects == 0
+
+
+def test_a_fixed_descriptor_dim_rejects_other_widths() -> None:
+    obs = _pre([_msg("a", [np.ones(3), np.ones(8), None])], descriptor_dim=8)
+    assert obs.descriptors.shape == (3, 8) and obs.descriptor_rejects == 1
+    assert np.isnan(obs.descriptors[0]).all() and np.isnan(obs.descriptors[2]).all()
+    np.testing.assert_allclose(obs.descriptors[1], np.full(8, 8**-0.5))
+    assert _pre([_msg("a", [None])], descriptor_dim=8).descriptors.shape == (1, 8)
+    assert _pre([], descriptor_dim=8).descriptors.shape == (0, 8)
+    off = _pre([_msg("a", [np.ones(3)])], descriptor_dim=0)
+    assert off.descriptors.shape == (1, 0) and off.descriptor_rejects == 1
+
+
+def test_unusable_in_memory_descriptors_are_rejected_not_raised() -> None:
+    bad: list[object] = [np.array([1.0, np.nan]), np.ones((2, 2)), np.zeros(0), "ab", [1.0, 2.0]]
+    obs = _pre([_msg("a", bad)])
+    assert obs.descriptors.shape == (5, 2)
+    np.testing.assert_allclose(obs.descriptors[4], np.array([1.0, 2.0]) / 5**0.5)  # a list is fine
+    assert np.isnan(obs.descriptors[:4]).all() and obs.descriptor_rejects == 4
+
+
+def test_concatenate_keeps_rows_in_order_and_aligns_widths() -> None:
+    p1 = _pre([_msg("a", [None])])  # D = 0
+    p2 = _pre([_msg("b", [np.ones(4), None])])  # D = 4
+    p3 = _pre([_msg("c", [np.ones(2)])])  # D = 2: another width
+    both = Observations.concatenate([p1, Observations.empty(12), p2, p3], 12)
+    assert both.devices == ("a", "b", "b", "c")
+    assert both.descriptors.shape == (4, 4)
+    np.testing.assert_allclose(both.descriptors[1], np.full(4, 0.5))
+    assert np.isnan(both.descriptors[[0, 2, 3]]).all()
+    assert both.descriptor_rejects == 1
+    none = Observations.concatenate([p1, p1], 12)
+    assert none.descriptors.shape == (2, 0)
+    assert Observations.concatenate([], 12).descriptors.shape == (0, 0)

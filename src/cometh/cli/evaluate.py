@@ -142,8 +142,7 @@ def format_table(result: EvaluationResult, *, per_joint: bool, per_alpha: bool) 
         ),
         _row(["IDF1", "IDP", "IDR", "IDTP", "IDFP", "IDFN"]),
         _row([_pct(i.idf1), _pct(i.idp), _pct(i.idr), str(i.idtp), str(i.idfp), str(i.idfn)]),
-        f"IDSW by kind over {_minutes(e.person_minutes)} person-minutes "
-        "(transfer: an id another person had; new: a fresh id; return: the person's own):\n",
+        f"IDSW by kind, over {_minutes(e.person_minutes)} truth person-minutes:\n",
         _row(["transfer", "new", "return", "inherit", "shared", "IDSW/min", "xfer/min"], 10),
         _row(
             [str(v) for v in (e.wrong_transfers, e.new_ids, e.returns, e.inherited)]

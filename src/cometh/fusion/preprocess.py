@@ -243,7 +243,7 @@ def preprocess_messages(
     )  # fmt: skip
     devices_of = [m.device for (m, _, _), c in zip(msgs, counts, strict=True) for _ in range(c)]
     if descriptor_dim is None and all(d.descriptor is None for d in dets):
-        desc, n_rej = np.zeros((n_d, 0)), 0  # the usual case
+        desc, n_rej = np.zeros((n_ok, 0)), 0  # the usual case
     else:
         kept = dets if n_ok == n_d else [d for d, u in zip(dets, enough.tolist(), strict=True) if u]
         desc, n_rej = _stack_descriptors(kept, descriptor_dim)

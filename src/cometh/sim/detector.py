@@ -12,7 +12,10 @@ person, :func:`render_device` goes through the pipeline of an RGB-D edge node:
 5. back-projection with the camera's *nominal* (calibrated) pose;
 6. detection-level decisions: too occluded or missed people are not reported,
    detections with fewer than ``min_keypoints`` valid keypoints are not sent;
-   ghosts are added.
+   ghosts are added;
+7. with ``descriptor_dim`` > 0, each detection gets an appearance descriptor, the
+   person's clothing histogram seen with noise that grows with the unseen fraction of
+   its keypoints, and each ghost a random one (:mod:`~cometh.sim.appearance`).
 
 Each effect draws from its own stream ``("device", index, effect)``. Every keypoint of
 every detection gets an *effect code* (:data:`EFFECTS`) for the evaluation labels.
@@ -20,12 +23,13 @@ every detection gets an *effect code* (:data:`EFFECTS`) for the evaluation label
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cometh.layouts import get_layout
+from cometh.sim.appearance import observe_appearance, person_appearance, random_appearance
 from cometh.sim.clock import Schedule
 from cometh.sim.config import DeviceConfig, RoomConfig
 from cometh.sim.confusions import draw_ghosts, draw_swaps, snap_partners, swap_permutations
@@ -77,6 +81,8 @@ class DeviceOutput:
         effects: (n, K) effect codes (indices into :data:`EFFECTS`).
         in_view: (F, P) whether each person could be seen (present, at least
             ``min_keypoints`` keypoints in the image and depth range), occlusion aside.
+        descriptors: (n, D) appearance descriptors (histograms summing to 1), D =
+            ``descriptor_dim``; (n, 0) when off.
     """
 
     camera: SimCamera
@@ -88,6 +94,7 @@ class DeviceOutput:
     swap: NDArray[np.uint8]
     effects: NDArray[np.uint8]
     in_view: NDArray[np.bool_]
+    descriptors: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def _facing_cos(samples: list[PoseSamples], names: tuple[str, ...], cam: SimCamera) -> FloatArray:
@@ -164,7 +171,7 @@ def render_device(
     pel = [names.index("left_hip"), names.index("right_hip")]
     m, fx = camera.model, camera.model.fx
     zmax = m.limit_depth_m if dev.report_beyond_range else m.max_depth_m
-    det: dict[str, list[NDArray[np.generic]]] = {k: [] for k in ("f", "p", "x", "c", "s", "e")}
+    det: dict[str, list[NDArray[np.generic]]] = {k: [] for k in ("f", "p", "x", "c", "s", "e", "u")}
     in_view_all = np.zeros((F, P), dtype=bool)
     ar_state = np.zeros((P, K, 2))  # the 2D noise of the previous frame
     t_prev = 0.0
@@ -294,6 +301,7 @@ def render_device(
         det["c"].append(conf[fi, pi])
         det["s"].append((sw[fi, pi] * np.array([1, 2, 4])).sum(-1).astype(np.uint8))
         det["e"].append(eff[fi, pi])
+        det["u"].append(1.0 - visible_frac[fi, pi])
     ghosts = draw_ghosts(camera, dev, F, ghost_template, lay.keypoints, room, streams["ghost"])
     det["f"].append(ghosts.frame)
     det["p"].append(np.full(ghosts.frame.size, -1, dtype=np.intp))
@@ -308,14 +316,45 @@ def render_device(
     ok = np.isfinite(u_img)
     u_mean = np.where(ok, u_img, 0.0).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)
     order = np.lexsort((u_mean, frame))
+    person = np.concatenate(det["p"]).astype(np.intp)
+    desc = _descriptors(dev, seed, idx, P, person, np.concatenate(det["u"]))
     return DeviceOutput(
         camera,
         sched,
         frame[order],
-        np.concatenate(det["p"]).astype(np.intp)[order],
+        person[order],
         kps[order],
         np.concatenate(det["c"]).reshape(-1, K)[order],
         np.concatenate(det["s"])[order],
         np.concatenate(det["e"]).reshape(-1, K).astype(np.uint8)[order],
         in_view_all,
+        desc[order],
     )
+
+
+def _descriptors(
+    dev: DeviceConfig,
+    seed: int,
+    index: int,
+    n_people: int,
+    person: NDArray[np.intp],
+    unseen: FloatArray,
+) -> FloatArray:
+    """(n, D) descriptors of the detections (true people first, in ``unseen`` order, then
+    ghosts, ``person`` -1), from their own streams; (n, 0) when ``descriptor_dim`` is 0."""
+    dim = dev.descriptor_dim
+    if dim == 0:
+        return np.zeros((person.size, 0))
+    n_true = unseen.size
+    bases = np.stack([person_appearance(seed, i, dim) for i in range(n_people)])
+    out = np.empty((person.size, dim))
+    out[:n_true] = observe_appearance(
+        bases[person[:n_true]],
+        unseen,
+        dev.descriptor_noise_sd,
+        dev.descriptor_occlusion_factor,
+        rng_for(seed, "device", index, "appearance"),
+    )
+    ghost_rng = rng_for(seed, "device", index, "ghost_appearance")
+    out[n_true:] = random_appearance(ghost_rng, person.size - n_true, dim)
+    return out

@@ -279,3 +279,28 @@ class DeviceConfig:
         lo=0.0,
         hi=600.0,
     )
+    # -- appearance
+    descriptor_dim: int = param(
+        0,
+        "Length of the appearance descriptor each detection carries (a hue histogram of the "
+        "person's clothing, cometh.sim.appearance); 0: no descriptor.",
+        "issue 16 (appearance descriptors)",
+        lo=0,
+        hi=1024,
+    )
+    descriptor_noise_sd: float = param(
+        0.3,
+        "Per-detection noise of the descriptor relative to its L2 length (light, pose): a "
+        "detection's descriptor has cosine about 1/sqrt(1 + sd^2) to the person's own.",
+        "estimate",
+        lo=0.0,
+        hi=10.0,
+    )
+    descriptor_occlusion_factor: float = param(
+        2.0,
+        "Growth of the descriptor noise with the fraction u of the person's keypoints not "
+        "seen: sd * (1 + factor * u).",
+        "estimate",
+        lo=0.0,
+        hi=50.0,
+    )

@@ -7,8 +7,9 @@
 - ``scene.json``, every parameter and drawn constant (sorted keys, indented).
 
 Floats are rounded before the records are built (positions 1e-5 m, times 1e-6 s,
-confidences 1e-3, angles 1e-5 rad, scene.json 1e-9), and ``-0.0`` is written as ``0.0``,
-so a seed gives the same bytes.
+confidences 1e-3, descriptors 1e-6, angles 1e-5 rad, scene.json 1e-9), and ``-0.0`` is
+written as ``0.0``, so a seed gives the same bytes. Detections carry a ``descriptor``
+only when ``device.descriptor_dim`` > 0.
 """
 
 from __future__ import annotations
@@ -129,6 +130,7 @@ def _messages(scene: Scene) -> Iterator[tuple[Message, dict[str, Any]]]:
             _r(out.keypoints_m, 5),
             _r(out.confidence, 3),
             _effects_texts(out.effects),
+            _r(out.descriptors, 6) if out.descriptors.shape[1] else None,
         )
         for fi in np.flatnonzero(~sch.dropped & ~sch.skipped):
             queue.append((float(sch.arrival_s[fi]), out.camera.index, int(fi), out, starts))
@@ -137,8 +139,8 @@ def _messages(scene: Scene) -> Iterator[tuple[Message, dict[str, Any]]]:
     for arrival, _, f, out, starts in queue:
         sch = out.schedule
         a, b = starts[f], starts[f + 1]
-        kps, conf, effects = rounded[out.camera.index]
-        dets = [Detection(kps[i], conf[i]) for i in range(a, b)]
+        kps, conf, effects, desc = rounded[out.camera.index]
+        dets = [Detection(kps[i], conf[i], None if desc is None else desc[i]) for i in range(a, b)]
         msg = Message(out.camera.id, round(float(sch.timestamp_s[f]), 6) + 0.0, layout, dets)
         person = out.person[a:b]
         label = {

@@ -45,7 +45,7 @@ def test_presets_clean_has_only_noise_and_harsh_is_worse() -> None:
     for name in ("swap_body_prob", "miss_prob", "ghost_rate", "drop_prob", "kp2d_sigma_scale"):
         assert getattr(harsh.device, name) > getattr(pan.device, name), name
     assert 15.0 in harsh.device.rate_hz
-    with pytest.raises(ConfigError, match="clean, harsh, mocap, panoptic"):
+    with pytest.raises(ConfigError, match="absences, clean, crowd, harsh, mocap, panoptic"):
         preset("nice")
 
 

@@ -9,7 +9,9 @@ The dataclass defaults are the ``panoptic`` preset (a CMU-Panoptic-like Kinect v
 :func:`preset` gives the others: ``clean`` (noise only: 2D keypoint and depth-sensor
 noise, every other effect off), ``harsh`` (a crowded, badly synchronised edge rig) and
 ``mocap`` (the ``panoptic`` error model, every person replaying one of the motion files
-with the clip's own skeleton: ``motion.replay``).
+with the clip's own skeleton: ``motion.replay``), ``crowd`` (seven people with close
+encounters, ``min_separation_m`` 0.25 m, noise between ``panoptic`` and ``harsh``) and
+``absences`` (people step out by the door and come back, or go where no camera sees).
 
 Per-device parameters live in :class:`DeviceConfig`; ``rate_hz`` and ``camera_model``
 are tuples cycled over the devices (``(30, 15)`` alternates), and
@@ -50,7 +52,7 @@ __all__ = [
     "preset",
 ]
 
-PRESETS = ("clean", "panoptic", "harsh", "mocap")
+PRESETS = ("clean", "panoptic", "harsh", "mocap", "crowd", "absences")
 """Names of the built-in presets; ``panoptic`` is the default."""
 
 
@@ -195,7 +197,7 @@ class PeopleConfig:
         "Minimum horizontal distance between two people's pelvis centres (hard constraint).",
         "hall (intimate distance 0.45 m) + shoulder half-widths",
         unit="m",
-        lo=0.3,
+        lo=0.25,
         hi=3.0,
     )
     spot_spacing_m: float = param(
@@ -248,6 +250,124 @@ class PeopleConfig:
         "issue",
         lo=0.0,
         hi=1.0,
+    )
+    encounter_prob: float = param(
+        0.0,
+        "Probability per new goal that a person resting at a spot makes a close encounter "
+        "with someone else at rest instead (pass, cross or side by side; sim/encounters.py).",
+        "issue 16 (identities lost when people pass close)",
+        lo=0.0,
+        hi=1.0,
+    )
+    pass_weight: float = param(
+        0.4,
+        "Relative frequency of passing: the two swap places on parallel lanes, going "
+        "opposite ways at a lateral distance in pass_distance_*.",
+        "estimate",
+        lo=0.0,
+        hi=1e6,
+    )
+    cross_weight: float = param(
+        0.3,
+        "Relative frequency of crossing: the two walk across each other's path (45-135 deg) "
+        "timed to come within pass_distance_* at the crossing.",
+        "estimate",
+        lo=0.0,
+        hi=1e6,
+    )
+    side_weight: float = param(
+        0.3,
+        "Relative frequency of walking side by side: one joins the other, then both walk "
+        "a stretch of side_stretch_* together at side_distance_* apart.",
+        "estimate",
+        lo=0.0,
+        hi=1e6,
+    )
+    pass_distance_min_m: float = param(
+        0.3,
+        "Smallest planned closest distance of a pass or crossing (pelvis centres).",
+        "issue 16 (0.3-0.5 m, down to contact)",
+        unit="m",
+        lo=0.0,
+        hi=3.0,
+    )
+    pass_distance_max_m: float = param(
+        0.5,
+        "Largest planned closest distance of a pass or crossing.",
+        "issue 16",
+        unit="m",
+        lo=0.0,
+        hi=3.0,
+    )
+    side_distance_min_m: float = param(
+        0.35,
+        "Smallest spacing of two people walking side by side (pelvis centres).",
+        "issue 16 (0.35-0.6 m)",
+        unit="m",
+        lo=0.0,
+        hi=3.0,
+    )
+    side_distance_max_m: float = param(
+        0.6,
+        "Largest spacing of two people walking side by side.",
+        "issue 16",
+        unit="m",
+        lo=0.0,
+        hi=3.0,
+    )
+    side_stretch_min_m: float = param(
+        2.5, "Shortest stretch walked side by side.", "estimate", unit="m", lo=0.5, hi=50.0
+    )
+    side_stretch_max_m: float = param(
+        4.5, "Longest stretch walked side by side.", "estimate", unit="m", lo=0.5, hi=50.0
+    )
+    encounter_repulsion: float = param(
+        0.05,
+        "Factor on the social repulsion between the two people of an encounter while it "
+        "lasts (min_separation_m still holds).",
+        "estimate (so the planned distance is reached)",
+        lo=0.0,
+        hi=1.0,
+    )
+    reenter_prob: float = param(
+        0.0,
+        "Probability per new goal that a person walks out by the door instead, stays away "
+        "for an absence_* time and walks back in (same id).",
+        "issue 16 (identities lost when people leave and come back)",
+        lo=0.0,
+        hi=1.0,
+    )
+    offview_prob: float = param(
+        0.0,
+        "Probability per new goal that a person goes to a spot in the room that no camera "
+        "sees (when there is one) and stays there for an absence_* time.",
+        "issue 16 (leaving a camera's covered area)",
+        lo=0.0,
+        hi=1.0,
+    )
+    absence_min_s: float = param(
+        3.0,
+        "Shortest absence (waiting outside the door, or at an unseen spot).",
+        "issue 16",
+        unit="s",
+        lo=0.0,
+        hi=3600.0,
+    )
+    absence_max_s: float = param(
+        20.0,
+        "Longest absence.",
+        "issue 16 (a few seconds to tens of seconds)",
+        unit="s",
+        lo=0.0,
+        hi=3600.0,
+    )
+    twin_pairs: int = param(
+        0,
+        "Number of near-identical pairs: person 2k+1 (k < twin_pairs) gets person 2k's sex, "
+        "stature, proportions and build within 0.5 %.",
+        "issue 16 (people who look alike)",
+        lo=0,
+        hi=25,
     )
 
 
@@ -410,8 +530,35 @@ def _harsh() -> SimConfig:
     return replace(base, device=dev)
 
 
+def _crowd() -> SimConfig:
+    """Seven people with close encounters, noise between ``panoptic`` and ``harsh``."""
+    base = SimConfig()
+    dev = replace(
+        base.device,
+        processing_latency_s=0.045,
+        processing_latency_sd_s=0.01,
+        network_delay_median_s=0.01,
+        network_delay_sigma=0.8,
+        kp2d_sigma_scale=0.8,
+        depth_noise_scale=1.3,
+        occluded_missing_prob=0.55,
+        swap_body_prob=0.05,
+        miss_prob=0.08,
+        ghost_rate=0.04,
+    )
+    pop = replace(base.population, min_separation_m=0.25, encounter_prob=0.5)
+    return replace(base, people=7, population=pop, device=dev)
+
+
+def _absences() -> SimConfig:
+    """The ``panoptic`` scene with people stepping out by the door and coming back."""
+    base = SimConfig()
+    return replace(base, population=replace(base.population, reenter_prob=0.3, offview_prob=0.15))
+
+
 def preset(name: str) -> SimConfig:
-    """The configuration of a named preset (``clean``, ``panoptic``, ``harsh`` or ``mocap``).
+    """The configuration of a named preset (``clean``, ``panoptic``, ``harsh``, ``mocap``,
+    ``crowd`` or ``absences``).
 
     Raises:
         ConfigError: for an unknown name, listing the valid ones.
@@ -422,6 +569,10 @@ def preset(name: str) -> SimConfig:
         return _clean()
     if name == "harsh":
         return _harsh()
+    if name == "crowd":
+        return _crowd()
+    if name == "absences":
+        return _absences()
     if name == "mocap":
         base = SimConfig()
         return replace(base, motion=replace(base.motion, replay=True))

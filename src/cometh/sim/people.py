@@ -22,18 +22,22 @@ out and disappear; a person is *present* while inside the room.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from cometh.errors import ConfigError
 from cometh.sim.anthropometry import Anthropometry, draw_anthropometry
-from cometh.sim.config import SimConfig
+from cometh.sim.config import PeopleConfig, SimConfig
+from cometh.sim.coverage import uncovered_spots
+from cometh.sim.encounters import cross_goals, pass_goals, side_goals
 from cometh.sim.processes import rng_for
 
 __all__ = [
     "Activity",
     "DoorPoints",
+    "Encounter",
     "PathSample",
     "PathTrack",
     "PersonSpec",
@@ -65,6 +69,8 @@ _SEGMENT_GROUPS = (
 _WAIT, _WALK, _STAY, _GONE = 0, 1, 2, 3
 _TAU_S, _A_SOC, _B_SOC, _A_WALL, _B_WALL = 0.5, 2.0, 0.3, 3.0, 0.2  # social-force constants
 _ACC_MAX, _YAW_RATE, _ARRIVE_M, _STUCK_S = 2.0, 2.5, 0.15, 3.0
+_MEET_M, _TWIN_SD, _TWIN_MAX = 0.05, 0.002, 0.005  # side-by-side meeting; twins' deviation
+_LOOKAHEAD_M = 0.8  # encounter walkers steer to their line this far ahead
 
 
 @dataclass(frozen=True)
@@ -83,6 +89,8 @@ class PersonSpec:
         anthropometry: the person's own skeleton, drawn independently of the body model
             (``population.body = "anthropometric"``), or ``None``: the model with
             ``segment_scales``.
+        twin_of: the person whose body this one copies within 0.5 % (``twin_pairs``), or
+            ``None``.
     """
 
     id: int
@@ -94,12 +102,13 @@ class PersonSpec:
     leave_s: float | None
     motion_file: str | None = None
     anthropometry: Anthropometry | None = None
+    twin_of: int | None = None
 
 
 def draw_people(config: SimConfig, seed: int) -> tuple[PersonSpec, ...]:
     """Draw the people of a scene (each from its own stream)."""
     pc, files = config.population, config.motion.files
-    out = []
+    out: list[PersonSpec] = []
     for i in range(config.people):
         rng = rng_for(seed, "person", i)
         u = rng.random(6)
@@ -128,22 +137,42 @@ def draw_people(config: SimConfig, seed: int) -> tuple[PersonSpec, ...]:
         if mocap is None and u[5] < pc.leave_prob:
             start = enter or 0.0
             leave = float(start + 3.0 + (0.3 + 0.4 * u[4]) * max(0.0, config.seconds - start - 8))
-        out.append(
-            PersonSpec(
-                id=i,
-                stature_m=body.stature_m
-                if body is not None
-                else float(pc.stature_min_m + (pc.stature_max_m - pc.stature_min_m) * u[0]),
-                segment_scales=scales,
-                build=float(pc.build_min + (pc.build_max - pc.build_min) * u[1]),
-                speed_mps=float(pc.speed_min_mps + (pc.speed_max_mps - pc.speed_min_mps) * u[2]),
-                enter_s=enter,
-                leave_s=leave,
-                motion_file=mocap,
-                anthropometry=body,
-            )
+        spec = PersonSpec(
+            id=i,
+            stature_m=body.stature_m
+            if body is not None
+            else float(pc.stature_min_m + (pc.stature_max_m - pc.stature_min_m) * u[0]),
+            segment_scales=scales,
+            build=float(pc.build_min + (pc.build_max - pc.build_min) * u[1]),
+            speed_mps=float(pc.speed_min_mps + (pc.speed_max_mps - pc.speed_min_mps) * u[2]),
+            enter_s=enter,
+            leave_s=leave,
+            motion_file=mocap,
+            anthropometry=body,
         )
+        if i % 2 == 1 and i // 2 < pc.twin_pairs and mocap is None and out[-1].motion_file is None:
+            spec = _twin(spec, out[-1], rng_for(seed, "person", i, "twin"))
+        out.append(spec)
     return tuple(out)
+
+
+def _twin(spec: PersonSpec, of: PersonSpec, rng: np.random.Generator) -> PersonSpec:
+    """``spec`` with ``of``'s sex, stature, proportions and build, each within 0.5 %
+    (factors ``1 + 0.002 z``, z clipped to +-2.5); speed and timing stay ``spec``'s."""
+
+    def near(value: float) -> float:
+        z = float(np.clip(rng.standard_normal(), -_TWIN_MAX / _TWIN_SD, _TWIN_MAX / _TWIN_SD))
+        return float(value * (1.0 + _TWIN_SD * z))
+
+    body = None
+    if of.anthropometry is not None:
+        a = of.anthropometry
+        lengths = {k: near(v) for k, v in sorted(a.lengths.items())}
+        body = Anthropometry(a.sex, near(a.stature_m), lengths)
+    scales = {k: round(near(v), 6) for k, v in sorted(of.segment_scales.items())}
+    stature = body.stature_m if body is not None else near(of.stature_m)
+    return replace(spec, stature_m=stature, segment_scales=scales, build=near(of.build),
+                   anthropometry=body, twin_of=of.id)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -155,6 +184,18 @@ class Activity:
     end_s: float
     kind: str
     facing_rad: float
+
+
+@dataclass(frozen=True)
+class Encounter:
+    """A planned close encounter: ``kind`` is ``pass``, ``cross`` or ``side``;
+    ``partner`` the other person's id; ``planned_m`` the planned closest distance (pass,
+    cross) or spacing (side) of the pelvis centres; ``start_s`` when it was planned."""
+
+    start_s: float
+    kind: str
+    partner: int
+    planned_m: float
 
 
 @dataclass(frozen=True)
@@ -177,6 +218,7 @@ class PathTrack:
         xy: (N, 2) pelvis position on the floor; yaw: (N,) heading, unwrapped (rad).
         speed: (N,) ground speed; present: (N,) inside the room.
         activities: the stays at spots, in time order.
+        encounters: the close encounters the person took part in, in time order.
     """
 
     times_s: FloatArray
@@ -185,6 +227,7 @@ class PathTrack:
     speed: FloatArray
     present: NDArray[np.bool_]
     activities: tuple[Activity, ...] = field(default_factory=tuple)
+    encounters: tuple[Encounter, ...] = field(default_factory=tuple)
 
     def sample(self, times: FloatArray) -> PathSample:
         """Linear interpolation at ``times`` (s); present only if both neighbours are."""
@@ -259,6 +302,23 @@ class _Planner:
         self.margin = r.walk_margin_m
         reserved = [v[:: int(0.5 / PATH_DT_S)] for v in prescribed.values()]
         self.reserved = np.concatenate([self.door_in[None], *reserved])
+        # Encounters and absences (issue 16): streams of their own, so that scenes without
+        # them are unchanged.
+        self.enc_rngs = [rng_for(seed, "path", p.id, "encounter") for p in people]
+        self.abs_rngs = [rng_for(seed, "path", p.id, "absence") for p in people]
+        self.enter_at = np.array([np.inf if p.enter_s is None else p.enter_s for p in people])
+        self.away = np.zeros(P, dtype=bool)  # walking out by the door to come back
+        self.absence_u = np.zeros(P)  # the draw of the next absence's duration
+        self.dwell = np.full(P, np.nan)  # imposed duration of the next stay (unseen spot)
+        self.partner = np.full(P, -1)
+        self.planned = np.zeros(P)  # the encounter's planned distance (m)
+        self.enc_kind = [""] * P  # pass, cross, side; join (to the meeting), wait (for it)
+        self.pending: list[FloatArray | None] = [None] * P  # side: goal after the meeting
+        self.speed_cap = np.full(P, np.inf)
+        self.lane: list[FloatArray | None] = [None] * P  # an encounter line's start point
+        self.encounters: list[list[Encounter]] = [[] for _ in range(P)]
+        pc = config.population
+        self.hidden = uncovered_spots(config, seed) if pc.offview_prob > 0 else np.zeros((0, 2))
 
     # -------------------------------------------------------------- choices
     def _occupied(self, i: int) -> FloatArray:
@@ -293,6 +353,9 @@ class _Planner:
         if first:
             dur *= rng.random()
         turn = rng.uniform(-1, 1)
+        if not math.isnan(self.dwell[i]):  # a long stay at an unseen spot: no turning
+            dur, self.dwell[i] = float(self.dwell[i]), math.nan
+            kind = "stand" if kind == "turn" else kind
         if kind == "turn":
             dur = min(dur, 3.0)
             facing = self.yaw[i] + np.sign(turn) * np.radians(90 + 90 * abs(turn))
@@ -315,30 +378,183 @@ class _Planner:
             self.route[i] = [self.door_in.copy(), self.door_out.copy()]
             self.leaving[i] = self.transit[i] = True
         else:
-            self.goal[i] = self.choose_goal(i)
-            self.route[i] = [self.goal[i]]
+            self.new_goal(i, t)
         self.mode[i], self.still[i], self.best[i] = _WALK, 0.0, np.inf
+
+    def new_goal(self, i: int, t: float) -> None:
+        """After a stay: step out for an absence, meet someone, go to an unseen spot, or
+        (by default) walk to a plain goal."""
+        pc = self.cfg.population
+        u_out, u_hide, u_spot, self.absence_u[i] = self.abs_rngs[i].random(4)
+        u_meet = self.enc_rngs[i].random()
+        if u_out < pc.reenter_prob and t + 10.0 + pc.absence_min_s < self.cfg.seconds:
+            self.route[i] = [self.door_in.copy(), self.door_out.copy()]
+            self.leaving[i] = self.transit[i] = self.away[i] = True
+            return
+        if u_meet < pc.encounter_prob and self.try_encounter(i, t):
+            return
+        if u_hide < pc.offview_prob and len(self.hidden):
+            occ = self._occupied(i)
+            dist = np.linalg.norm(self.hidden[:, None] - occ[None], axis=-1).min(axis=1)
+            own = np.linalg.norm(self.hidden - self.pos[i], axis=1)
+            ok = np.flatnonzero((dist >= pc.spot_spacing_m) & (own >= 1.0))
+            k = int(ok[int(u_spot * len(ok))]) if len(ok) else int(np.argmax(dist))
+            self.goal[i] = self.hidden[k].copy()
+            self.route[i] = [self.goal[i]]
+            self.dwell[i] = pc.absence_min_s + (pc.absence_max_s - pc.absence_min_s) * u_spot
+            return
+        self.goal[i] = self.choose_goal(i)
+        self.route[i] = [self.goal[i]]
+
+    # -------------------------------------------------------------- encounters
+    def can_partner(self, j: int, t: float) -> bool:
+        """Whether person j can take part in an encounter now: at rest at a spot, in the
+        room, in no other encounter and not about to leave."""
+        leave = self.people[j].leave_s
+        return bool(
+            j not in self.prescribed
+            and self.mode[j] == _STAY
+            and not self.vel[j].any()
+            and self.partner[j] < 0
+            and not self.leaving[j]
+            and (np.abs(self.pos[j]) < self.half - 0.25).all()
+            and (leave is None or leave > t + 5.0)
+        )
+
+    def try_encounter(self, i: int, t: float) -> bool:
+        """Plan an encounter of person i (at rest, ending a stay) with someone at rest;
+        every draw is made whatever the outcome. False if nobody fits."""
+        pc, rng = self.cfg.population, self.enc_rngs[i]
+        w = np.array([pc.pass_weight, pc.cross_weight, pc.side_weight])
+        kind = ("pass", "cross", "side")[int(rng.choice(3, p=w / w.sum()))]
+        d = float(rng.uniform(pc.pass_distance_min_m, pc.pass_distance_max_m))
+        spacing = float(rng.uniform(pc.side_distance_min_m, pc.side_distance_max_m))
+        stretch = float(rng.uniform(pc.side_stretch_min_m, pc.side_stretch_max_m))
+        side, lag = (1.0 if v < 0.5 else -1.0 for v in rng.random(2))
+        lim = self.half - self.margin
+        cands = (rng.random((64, 2)) * 2 - 1) * lim
+        headings = rng.uniform(-np.pi, np.pi, 12)
+        order = rng.permutation(len(self.people))
+        if self.vel[i].any() and math.hypot(*self.vel[i]) > 0.05:
+            return False
+        a = self.pos[i]
+        for j in (int(j) for j in order):
+            if j == i or not self.can_partner(j, t):
+                continue
+            b = self.pos[j]
+            if kind == "pass":
+                pg = pass_goals(a, b, d, side, lim)
+                if pg is not None:
+                    self._pair(i, j, "pass", d, t)
+                    self._walk(i, pg.goal_a)
+                    self._end_partner_stay(j, t, pg.goal_b)
+                    return True
+            elif kind == "cross":
+                speeds = (self.people[i].speed_mps, self.people[j].speed_mps)
+                cg = cross_goals(a, b, speeds, d, lag, cands, lim)
+                if cg is not None:
+                    self._pair(i, j, "cross", d, t)
+                    self._walk(i, cg.goal_a)
+                    self._end_partner_stay(j, t, cg.goal_b)
+                    return True
+            else:
+                sg = side_goals(a, b, spacing, stretch, headings, lim)
+                if sg is not None:
+                    self._pair(i, j, "side", spacing, t)
+                    self.enc_kind[i], self.enc_kind[j] = "join", "wait"
+                    self.pending[i], self.pending[j] = sg.goal_a, sg.goal_b
+                    self._walk(i, sg.meet, lane=False)
+                    self.stay_end[j] = np.inf  # waits until joined
+                    return True
+        return False
+
+    def repulsion(self, i: int, j: int) -> float:
+        """Factor on the social repulsion of j on i: ``encounter_repulsion`` between
+        partners, unless pushed off their plan (closer than 0.9 times the planned
+        distance: then in full, so that they sidestep instead of jamming)."""
+        if j != self.partner[i]:
+            return 1.0
+        if math.hypot(*(self.pos[i] - self.pos[j])) < 0.9 * self.planned[i]:
+            return 1.0
+        return float(self.cfg.population.encounter_repulsion)
+
+    def _pair(self, i: int, j: int, kind: str, planned_m: float, t: float) -> None:
+        self.partner[i], self.partner[j] = j, i
+        self.planned[i] = self.planned[j] = planned_m
+        self.enc_kind[i] = self.enc_kind[j] = kind
+        self.encounters[i].append(Encounter(t, kind, j, planned_m))
+        self.encounters[j].append(Encounter(t, kind, i, planned_m))
+
+    def _walk(self, i: int, goal: FloatArray, lane: bool = True) -> None:
+        """Walk to ``goal``; with ``lane``, along the straight line from here."""
+        self.goal[i] = np.asarray(goal, dtype=float).copy()
+        self.route[i] = [self.goal[i]]
+        self.mode[i], self.still[i], self.best[i] = _WALK, 0.0, np.inf
+        self.lane[i] = self.pos[i].copy() if lane else None
+
+    def _end_partner_stay(self, j: int, t: float, goal: FloatArray) -> None:
+        self.activities[j].append(
+            Activity(float(self.stay_start[j]), float(t), self.kind[j], float(self.facing[j]))
+        )
+        self._walk(j, goal)
+
+    def start_side(self, i: int, t: float) -> None:
+        """Person i has joined its waiting partner: both walk the stretch side by side,
+        on parallel lines (their actual offset) at the slower one's speed."""
+        j = self.partner[i]
+        goal_j, goal_i = self.pending[j], self.pending[i]
+        if goal_j is None or goal_i is None:  # (set together in try_encounter)
+            return
+        parallel = goal_j + (self.pos[i] - self.pos[j])
+        lim = self.half - self.margin
+        self._walk(i, parallel if (np.abs(parallel) <= lim).all() else goal_i)
+        self._end_partner_stay(j, t, goal_j)
+        self.enc_kind[i] = self.enc_kind[j] = "side"
+        self.speed_cap[i] = self.speed_cap[j] = min(
+            self.people[i].speed_mps, self.people[j].speed_mps
+        )
+
+    def end_encounter(self, i: int, t: float) -> None:
+        """End person i's encounter (arrived, or stuck); a partner still waiting to be
+        joined ends its stay now."""
+        j = int(self.partner[i])
+        if j < 0:
+            return
+        if self.enc_kind[j] == "wait":
+            self.stay_end[j] = t
+        for k in (i, j):
+            self.partner[k], self.enc_kind[k], self.pending[k], self.lane[k] = -1, "", None, None
+            self.speed_cap[k] = np.inf
 
     def active(self, j: int) -> bool:
         return bool(self.mode[j] in (_WALK, _STAY))
 
     # -------------------------------------------------------------- dynamics
-    def forces(self, i: int, others: FloatArray) -> FloatArray:
-        """Social-force acceleration (2,) of walker i among ``others`` (n, 2) positions."""
+    def forces(self, i: int, others: FloatArray, weights: list[float] | None = None) -> FloatArray:
+        """Social-force acceleration (2,) of walker i among ``others`` (n, 2) positions,
+        the repulsion from each scaled by ``weights`` (n,) if given (encounters)."""
         px, py = float(self.pos[i, 0]), float(self.pos[i, 1])
         tx, ty = (float(c) for c in self.route[i][0])
         dist = math.hypot(tx - px, ty - py)
         ex, ey = ((tx - px) / dist, (ty - py) / dist) if dist > 1e-9 else (0.0, 0.0)
-        v0 = self.people[i].speed_mps * min(1.0, dist / 1.2 + 0.1)
+        lane = self.lane[i]
+        if lane is not None:  # an encounter: keep to the planned straight line
+            ex, ey = self._lane_heading(lane, (px, py), (tx, ty), (ex, ey))
+        speed = self.people[i].speed_mps
+        if self.speed_cap[i] < speed:
+            speed = float(self.speed_cap[i])
+        v0 = speed * min(1.0, dist / 1.2 + 0.1)
         ax = (v0 * ex - float(self.vel[i, 0])) / _TAU_S
         ay = (v0 * ey - float(self.vel[i, 1])) / _TAU_S
         reach = self.cfg.population.min_separation_m + 0.3
-        for ox, oy in others.tolist():
+        for k, (ox, oy) in enumerate(others.tolist()):
             dx, dy = px - ox, py - oy
             d = max(math.hypot(dx, dy), 1e-6)
             nx, ny = dx / d, dy / d
             aniso = 0.3 + 0.35 * (1 + min(1.0, max(-1.0, -(nx * ex + ny * ey))))
             mag = _A_SOC * math.exp((reach - d) / _B_SOC) * aniso
+            if weights is not None:
+                mag *= weights[k]
             ax += mag * (nx - 0.3 * ny)
             ay += mag * (ny + 0.3 * nx)
         if not self.transit[i]:
@@ -353,6 +569,30 @@ class _Planner:
         if norm > _ACC_MAX:
             ax, ay = ax * _ACC_MAX / norm, ay * _ACC_MAX / norm
         return np.array([ax, ay])
+
+    @staticmethod
+    def _lane_heading(
+        start: FloatArray,
+        p: tuple[float, float],
+        goal: tuple[float, float],
+        direct: tuple[float, float],
+    ) -> tuple[float, float]:
+        """Unit heading toward a point ``_LOOKAHEAD_M`` further along the line from
+        ``start`` to ``goal`` than ``p``'s projection on it (pure pursuit): a walker pushed
+        off its planned line by others steers back to it; ``direct`` (toward the goal)
+        once the point would pass the goal."""
+        sx, sy = float(start[0]), float(start[1])
+        lx, ly = goal[0] - sx, goal[1] - sy
+        length = math.hypot(lx, ly)
+        if length < 1e-9:
+            return direct
+        ux, uy = lx / length, ly / length
+        along = (p[0] - sx) * ux + (p[1] - sy) * uy + _LOOKAHEAD_M
+        if along >= length:
+            return direct
+        ax, ay = sx + along * ux - p[0], sy + along * uy - p[1]
+        norm = math.hypot(ax, ay)
+        return (ax / norm, ay / norm) if norm > 1e-9 else direct
 
     def separate(self, i: int, new: FloatArray, others: FloatArray) -> FloatArray:
         """Shorten the step of person i so that no pair comes closer than the minimum."""
@@ -395,6 +635,7 @@ def plan_paths(
     Returns:
         One :class:`PathTrack` per person (the prescribed ones copied through).
     """
+    _check(config.population)
     prescribed = prescribed or {}
     n = int(np.ceil((config.seconds + 1.0) / PATH_DT_S)) + 1
     times = np.arange(n, dtype=np.float64) * np.float64(PATH_DT_S)
@@ -417,13 +658,14 @@ def plan_paths(
     for k, t in enumerate(times):
         for i in prescribed:
             pl.pos[i] = prescribed[i][k]
-        for i, spec in enumerate(people):
-            if pl.mode[i] == _WAIT and spec.enter_s is not None and t >= spec.enter_s:
+        for i in range(P):
+            if pl.mode[i] == _WAIT and t >= pl.enter_at[i]:
                 act = [j for j in range(P) if pl.active(j)]
                 if all(np.linalg.norm(pl.pos[j] - pl.door_out) > sep + 0.1 for j in act):
                     pl.pos[i], pl.mode[i] = pl.door_out.copy(), _WALK
                     pl.route[i] = [pl.door_in.copy()]
                     pl.transit[i] = True
+                    pl.leaving[i] = pl.away[i] = False  # (back from an absence)
             elif pl.mode[i] == _STAY and i not in prescribed and t >= pl.stay_end[i]:
                 pl.end_stay(i, t)
         for i in range(P):
@@ -442,7 +684,10 @@ def plan_paths(
                 continue
             act = [j for j in range(P) if j != i and pl.active(j)]
             others = pl.pos[act] if act else np.zeros((0, 2))
-            pl.vel[i] += pl.forces(i, others) * PATH_DT_S
+            weights = None
+            if pl.partner[i] >= 0:
+                weights = [pl.repulsion(i, j) for j in act]
+            pl.vel[i] += pl.forces(i, others, weights) * PATH_DT_S
             vmax = 1.3 * people[i].speed_mps
             sp = math.hypot(*pl.vel[i])
             if sp > vmax:
@@ -461,21 +706,29 @@ def plan_paths(
             waypoint = bool(pl.transit[i])
             stuck = pl.still[i] > _STUCK_S
             inside = bool((np.abs(pl.pos[i]) < pl.half - 0.25).all())
-            reached = dist < (0.5 if waypoint else _ARRIVE_M) and (inside or pl.leaving[i])
+            arrive = _MEET_M if pl.enc_kind[i] == "join" else _ARRIVE_M
+            reached = dist < (0.5 if waypoint else arrive) and (inside or pl.leaving[i])
             if reached or (stuck and pl.transit[i] and inside):
                 pl.best[i], pl.still[i] = np.inf, 0.0
                 pl.route[i].pop(0)
                 if not pl.route[i]:
                     entered = pl.transit[i] and not pl.leaving[i]
                     pl.transit[i] = False
-                    if pl.leaving[i]:
+                    if pl.leaving[i] and pl.away[i]:  # wait outside, then come back
+                        pl.mode[i], pl.vel[i] = _WAIT, 0.0
+                        pl.enter_at[i] = float(t) + _absence(config, float(t), pl.absence_u[i])
+                    elif pl.leaving[i]:
                         pl.mode[i], pl.vel[i] = _GONE, 0.0
                     elif entered:
                         pl.goal[i] = pl.choose_goal(i)
                         pl.route[i] = [pl.goal[i]]
+                    elif pl.enc_kind[i] == "join":
+                        pl.start_side(i, float(t))
                     else:
+                        pl.end_encounter(i, float(t))
                         pl.start_stay(i, float(t))
             elif stuck and not pl.transit[i]:
+                pl.end_encounter(i, float(t))
                 pl.goal[i] = pl.choose_goal(i)
                 pl.route[i] = [pl.goal[i]]
                 pl.best[i], pl.still[i] = np.inf, 0.0
@@ -518,6 +771,34 @@ def plan_paths(
             out_speed[:, i].copy(),
             out_present[:, i].copy(),
             tuple(pl.activities[i]),
+            tuple(pl.encounters[i]),
         )
         for i in range(P)
     ]
+
+
+def _absence(config: SimConfig, t: float, u: float) -> float:
+    """The time (s) a person who reached the outside of the door at ``t`` waits there:
+    ``absence_min_s + u (absence_max_s - absence_min_s)``, shortened (not below the
+    minimum) so that they are back 5 s before the end."""
+    pc = config.population
+    wait = pc.absence_min_s + (pc.absence_max_s - pc.absence_min_s) * u
+    return float(max(pc.absence_min_s, min(wait, config.seconds - 5.0 - t)))
+
+
+def _check(pc: PeopleConfig) -> None:
+    """Cross-field checks of the encounter and absence parameters."""
+    pairs = (
+        ("pass_distance", pc.pass_distance_min_m, pc.pass_distance_max_m),
+        ("side_distance", pc.side_distance_min_m, pc.side_distance_max_m),
+        ("side_stretch", pc.side_stretch_min_m, pc.side_stretch_max_m),
+        ("absence", pc.absence_min_s, pc.absence_max_s),
+    )
+    for name, lo, hi in pairs:
+        if lo > hi:
+            raise ConfigError(f"population.{name}_min must not exceed {name}_max ({lo} > {hi})")
+    if pc.encounter_prob > 0 and pc.pass_weight + pc.cross_weight + pc.side_weight <= 0:
+        raise ConfigError(
+            "population: pass_weight + cross_weight + side_weight must be > 0 "
+            "when encounter_prob > 0"
+        )

@@ -191,6 +191,14 @@ def test_dropped_detections_take_their_descriptor_rows_with_them() -> None:
     assert obs.descriptor_rejects == 0
 
 
+def test_a_tick_that_drops_detections_without_descriptors_has_one_row_per_kept() -> None:
+    obs = _pre([_msg("a", [None, None, None], sparse=(0, 2)), _msg("b", [None])])
+    assert obs.dropped == 2 and obs.devices == ("a", "b")
+    assert obs.descriptors.shape == (2, 0)
+    fixed = _pre([_msg("a", [None, None], sparse=(1,))], descriptor_dim=4)
+    assert fixed.descriptors.shape == (1, 4) and np.isnan(fixed.descriptors).all()
+
+
 def test_a_fixed_descriptor_dim_rejects_other_widths() -> None:
     obs = _pre([_msg("a", [np.ones(3), np.ones(8), None])], descriptor_dim=8)
     assert obs.descriptors.shape == (3, 8) and obs.descriptor_rejects == 1

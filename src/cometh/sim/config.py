@@ -535,10 +535,9 @@ def _crowd() -> SimConfig:
     base = SimConfig()
     dev = replace(
         base.device,
-        processing_latency_s=0.045,
-        processing_latency_sd_s=0.01,
-        network_delay_median_s=0.01,
-        network_delay_sigma=0.8,
+        processing_latency_sd_s=0.008,
+        network_delay_median_s=0.012,
+        network_delay_sigma=1.0,
         kp2d_sigma_scale=0.8,
         depth_noise_scale=1.3,
         occluded_missing_prob=0.55,

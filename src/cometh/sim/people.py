@@ -17,6 +17,15 @@ every step: a step that would break it is shortened. Goals are chosen away from 
 people, their goals and the paths of motion-capture clips (which are prescribed and do
 not react). People entering start outside the door and walk in; people leaving walk
 out and disappear; a person is *present* while inside the room.
+
+Issue 16 (each off by default and drawn from streams of its own, ``("path", id,
+"encounter")`` and ``("path", id, "absence")``, so scenes without them are unchanged):
+after a stay a person may plan a close encounter with someone at rest
+(:mod:`cometh.sim.encounters`; both then keep to straight lines and repel each other
+only weakly), step out by the door and come back after an absence (``reenter_prob``),
+or stay a while at a spot no camera sees (``offview_prob``,
+:func:`cometh.sim.coverage.uncovered_spots`). ``twin_pairs`` makes person 2k+1 a near
+copy of person 2k (stream ``("person", 2k+1, "twin")``).
 """
 
 from __future__ import annotations

@@ -7,16 +7,16 @@ Run: ``.venv/bin/python benchmarks/bench_identity.py [--seconds 30] [--seeds 0 1
 Scene kinds (simulated with this checkout's simulator, ``--seconds`` long):
 
 - ``encounters``: 7 people with close encounters (passing, crossing, walking side by
-  side: the population fields of the ``crowd`` preset), nobody entering or leaving;
-  ``panoptic`` and ``harsh`` noise; 3 and 5 cameras. (With a simulator older than the
-  ``crowd`` preset: pelvis centres down to 0.3 m apart, goals 0.5 m apart.)
+  side: the population fields where the ``crowd`` preset differs from ``panoptic``,
+  ``encounter_prob`` 0.5 and ``min_separation_m`` 0.25 m), nobody entering or leaving;
+  the error models of ``panoptic``, ``crowd`` (the preset itself, but nobody entering or
+  leaving) and ``harsh``; 3 and 5 cameras.
 - ``absences``: the ``absences`` preset, people stepping out by the door and coming back
-  or going where no camera sees; 1, 3 and 7 people; 1, 2, 3 and 5 cameras. (Older
-  simulator: ``panoptic`` with ``enter_prob = leave_prob = 0.5``, people entering after
-  the start or leaving before the end.)
-- ``twins`` (when the simulator has ``population.twin_pairs``): the ``encounters`` scene
-  on ``panoptic`` noise with one near-identical pair (truth people 0 and 1); 3 and 5
-  cameras; also prints, per seed, the wrong transfers between the two twins.
+  or going where no camera sees (and entering late or leaving early, as in
+  ``panoptic``); 1, 3 and 7 people; 1, 2, 3 and 5 cameras.
+- ``twins``: the ``encounters`` scene on ``panoptic`` noise with one near-identical pair
+  (``population.twin_pairs`` 1: truth people 0 and 1); 3 and 5 cameras; also prints, per
+  seed, the wrong transfers between the two twins.
 
 ``--cameras`` replaces every kind's camera counts. Each scene is fused by
 ``benchmarks/fuse_with.py`` (one subprocess whose ``PYTHONPATH`` is ``--fuser-src``,
@@ -46,22 +46,17 @@ import numpy as np
 from cometh.eval import EvaluationResult, evaluate
 from cometh.eval.reference import average_of_views, read_labels
 from cometh.io import read_measurements, read_tracks
-from cometh.sim import PRESETS, load_config, preset, simulate
+from cometh.sim import load_config, preset, simulate
 from fuse_with import ROOT, fuse_scenes
 
 KINDS = ("encounters", "absences", "twins")
-NEW_SIM = "crowd" in PRESETS and "absences" in PRESETS  # the close-encounter simulator
 COLUMNS = ("IDF1", "AssA", "HOTA", "IDSW", "IDSW/p-min", "transfers", "new ids", "MPJPE cm")
 METHODS = ("COMETH", "views (id oracle)")
 
 
 def close_overrides() -> dict[str, Any]:
-    """Population fields of close passes, nobody entering or leaving: those of the
-    ``crowd`` preset where it differs from ``panoptic`` (before the simulator had it:
-    separation 0.3 m, goals 0.5 m apart)."""
-    if not NEW_SIM:
-        return {"population.min_separation_m": 0.3, "population.spot_spacing_m": 0.5,
-                "population.enter_prob": 0.0, "population.leave_prob": 0.0}  # fmt: skip
+    """Population fields of close encounters, nobody entering or leaving: those of the
+    ``crowd`` preset where it differs from ``panoptic``."""
     crowd, base = preset("crowd").population, preset("panoptic").population
     over = {f"population.{f.name}": getattr(crowd, f.name) for f in fields(crowd)
             if getattr(crowd, f.name) != getattr(base, f.name)}  # fmt: skip
@@ -90,16 +85,11 @@ def cells(kinds: list[str], cameras: list[int] | None) -> list[Cell]:
     close = tuple(close_overrides().items())
     for kind in kinds:
         if kind == "encounters":
-            for name in ("panoptic", "harsh"):
+            for name in ("panoptic", "crowd", "harsh"):
                 out += [Cell(kind, name, name, 7, c, close) for c in cameras or [3, 5]]
         elif kind == "absences":
-            name = "absences" if NEW_SIM else "panoptic"
-            over = () if NEW_SIM else (("population.enter_prob", 0.5),
-                                       ("population.leave_prob", 0.5))  # fmt: skip
             for n in (1, 3, 7):
-                out += [
-                    Cell(kind, f"{n} people", name, n, c, over) for c in cameras or [1, 2, 3, 5]
-                ]
+                out += [Cell(kind, f"{n} people", kind, n, c, ()) for c in cameras or [1, 2, 3, 5]]
         elif kind == "twins":
             twins = (*close, ("population.twin_pairs", 1))
             out += [Cell(kind, "panoptic", "panoptic", 7, c, twins) for c in cameras or [3, 5]]
@@ -155,7 +145,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--kinds", nargs="+", choices=KINDS, help="default: all the simulator has")
+    ap.add_argument("--kinds", nargs="+", choices=KINDS, help="default: all")
     ap.add_argument("--cameras", type=int, nargs="+", help="camera counts (all kinds)")
     ap.add_argument("--config", default="{}", help="FusionConfig fields as a JSON object")
     ap.add_argument("--fuser-src", type=Path, default=ROOT / "src")
@@ -163,10 +153,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path, help="write every per-scene figure to this file")
     args = ap.parse_args()
     config = json.loads(args.config)
-    kinds = list(args.kinds or (KINDS if twins_ok() else KINDS[:2]))
-    if "twins" in kinds and not twins_ok():
-        raise SystemExit("the simulator has no population.twin_pairs: no twins scene")
-    grid = cells(kinds, args.cameras)
+    grid = cells(list(args.kinds or KINDS), args.cameras)
     t0 = time.perf_counter()
     results: dict[Cell, dict[str, list[dict[str, float]]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -186,9 +173,8 @@ def main() -> None:
                 cell[m].append(figures(r))
             print(f"  scored {k}/{len(jobs)} {scene.name} ({time.perf_counter() - t0:.0f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
-    sim = "crowd/absences presets" if NEW_SIM else "before the crowd/absences presets"
     print(
-        f"fuser {args.fuser_src}, config {config}; simulator {sim}; seeds {args.seeds}, "
+        f"fuser {args.fuser_src}, config {config}; seeds {args.seeds}, "
         f"{args.seconds:g} s scenes; means over seeds; {time.perf_counter() - t0:.0f} s\n"
     )
     print("| kind | scene | cameras | method | " + " | ".join(COLUMNS) + " |")
@@ -211,11 +197,6 @@ def main() -> None:
         meta = {"fuser_src": str(args.fuser_src), "config": config, "seeds": args.seeds}
         out = {**meta, "seconds": args.seconds, "cells": cells_out}
         args.json.write_text(json.dumps(out, indent=1) + "\n")
-
-
-def twins_ok() -> bool:
-    """Whether this simulator has near-identical pairs."""
-    return hasattr(preset("panoptic").population, "twin_pairs")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,17 @@ class Stream:
 
 
 def walking_pose(body: BodyModel, t: float, i: int) -> np.ndarray:
+    heading = 0.4 * i
+    start = np.array([-1.2 + 0.3 * i, -1.2 + 1.1 * i])
+    velocity = 0.5 * np.array([np.cos(heading), np.sin(heading)])
+    return walking_pose_at(body, t, i, start + t * velocity, velocity)
+
+
+def walking_pose_at(
+    body: BodyModel, t: float, i: int, xy_m: np.ndarray, velocity_mps: np.ndarray
+) -> np.ndarray:
+    """The body12 keypoints (12, 3) of ``body`` walking at ``xy_m`` (2,), facing along
+    ``velocity_mps`` (2,) (or +x when still), gait phase from ``t`` and ``i``."""
     ph = 2 * np.pi * 0.9 * t + i
     ang = {
         "hip_flexion_l": 0.4 * np.sin(ph),
@@ -31,11 +42,9 @@ def walking_pose(body: BodyModel, t: float, i: int) -> np.ndarray:
         "elbow_flexion_l": 0.4,
         "elbow_flexion_r": 0.4,
     }
-    heading = 0.4 * i
-    start = np.array([-1.2 + 0.3 * i, -1.2 + 1.1 * i])
-    direction = np.array([np.cos(heading), np.sin(heading)])
-    xy = start + 0.5 * t * direction
-    return body.keypoints(body.configuration(position_m=[*xy, 0.53 * body.height_m],
+    v = np.asarray(velocity_mps, dtype=float)
+    heading = float(np.arctan2(v[1], v[0])) if np.hypot(*v) > 1e-9 else 0.0
+    return body.keypoints(body.configuration(position_m=[*xy_m, 0.53 * body.height_m],
                                              yaw_rad=heading, angles=ang), "body12")  # fmt: skip
 
 

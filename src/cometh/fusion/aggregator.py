@@ -37,7 +37,10 @@ from numpy.typing import NDArray
 from cometh.errors import ConfigError
 from cometh.fusion.births import births
 from cometh.fusion.config import FusionConfig, coerce_config
+from cometh.fusion.encounters import Encounter, decide, identity_costs
+from cometh.fusion.gallery import Gallery, LostTrack
 from cometh.fusion.geometry import in_view
+from cometh.fusion.identity import IdentityKeeper, signature_of
 from cometh.fusion.ik import solve_ik_batch
 from cometh.fusion.intake import Intake, IntakeStats, decade
 from cometh.fusion.kernels import (
@@ -46,6 +49,7 @@ from cometh.fusion.kernels import (
     correct_states,
     kappa2_cost,
     mean_distances,
+    median_cost,
 )
 from cometh.fusion.kernels.limits import clip_to_limits
 from cometh.fusion.merge import merge_detections
@@ -88,6 +92,10 @@ class AggregatorStats(IntakeStats):
         qp_fallbacks: body fits whose QP the active-set solver handed to DAQP.
         layout_changes: devices that switched keypoint layout mid-stream.
         tick_errors: ticks whose update failed unexpectedly and was discarded.
+        encounters_decided: close encounters whose ids were re-checked afterwards, and
+            ids_exchanged: ids exchanged back by those checks (swaps undone).
+        bodies_reidentified: new bodies that took the id of a lost one (gallery) and
+            bodies_handed_over: of a coasting one (which was deleted).
     """
 
     detections_used: int = 0
@@ -100,6 +108,10 @@ class AggregatorStats(IntakeStats):
     qp_fallbacks: int = 0
     layout_changes: int = 0
     tick_errors: int = 0
+    encounters_decided: int = 0
+    ids_exchanged: int = 0
+    bodies_reidentified: int = 0
+    bodies_handed_over: int = 0
 
 
 class Aggregator:
@@ -132,6 +144,12 @@ class Aggregator:
         self._strict = cfg.strict or os.environ.get("COMETH_STRICT", "") == "1"
         self._tracks: list[Track] = []
         self._next_id = 1
+        # Pairs of body ids one device last saw apart (each got a detection of one
+        # message), and when: two people in contact are not merged as a duplicate.
+        self._apart: dict[frozenset[int], float] = {}
+        self._identity = IdentityKeeper(
+            Gallery(window_s=cfg.reid_window_s, walk_speed_mps=cfg.reid_walk_speed_mps)
+        )
         self._last_frame = Frame(float("nan"), self.out_layout.name, [])
         # Keypoint conventions: the output's, the default, and every device's of the rig;
         # the model carries a landmark "<name>@<convention>" for each offset keypoint.
@@ -160,6 +178,7 @@ class Aggregator:
         self._extend_names(self.out_layout, self._out_conv)
         self._states = BodyStates.empty(self._template, len(self._names))
         self._poses = np.zeros((0, len(self._names), 3))  # landmarks of each track's row
+        self._signature_names = tuple(p.name for p in self._template.definition.proportions)
         if self.config.warm_up:
             warm_up(self.config, self._template)
 
@@ -301,37 +320,47 @@ class Aggregator:
                 tr.rescaled_at = tr.hits  # an unseen body's window has not changed since
                 self._rescale(tr)
         kin = self._predict(t)
-        cost = np.zeros((len(self._tracks), len(obs.devices)))
+        cost = near = np.zeros((len(self._tracks), len(obs.devices)))
+        ambiguous: set[int] = set()
         assigned: dict[int, list[int]] = {}
         leftovers: list[int] = []
         if self._tracks and obs.devices:
-            # κ₂ cost, the minimum with the whole-skeleton swap (which must not break
-            # association): association_cost, compiled.
+            # The median (or κ₂) keypoint distance, the minimum with the whole-skeleton
+            # swap (which must not break association): association_cost, compiled.
             full = swap_permutations(self._names).get("full")
             perm = np.zeros(0, dtype=np.int64) if full is None else full.astype(np.int64)
-            cost = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
+            # The gate (and the birth exclusion) test κ₂, as in the paper; with the median
+            # statistic the Hungarian ranks the pairs it lets through by their median.
+            near = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
+            cost, gate = near, cfg.gate_m
+            if cfg.association_cost == "median":
+                rank = median_cost(obs.keypoints_m, kin.positions_m, perm)
+                cost, gate = np.where(near <= cfg.gate_m, rank, np.inf), np.inf
             # Each device's detections to the bodies (Hungarian, gated): assign() per device.
             devices = {d: i for i, d in enumerate(sorted(set(obs.devices)))}
             group = np.array([devices[d] for d in obs.devices], dtype=np.int64)
-            body_of = assign_by_group(cost, group, len(devices), cfg.gate_m).tolist()
+            body_of = assign_by_group(cost, group, len(devices), gate).tolist()
             for j, b in enumerate(body_of):
                 if b < 0:
                     leftovers.append(j)
                 else:
                     assigned.setdefault(b, []).append(j)
+            self._seen_apart(body_of, group, t)
+            ambiguous = self._ambiguous(cost, body_of)
         else:
             leftovers = list(range(len(obs.devices)))
         self._corroborate(assigned, obs, {m.device for m in ready}, kin.positions_m)
         pending: list[tuple[Track, NDArray[np.float64], NDArray[np.float64]]] = []
         if assigned:
-            pending = self._update_batch(sorted(assigned), assigned, obs, kin, t)
+            pending = self._update_batch(sorted(assigned), assigned, obs, kin, t, ambiguous)
         if leftovers and self._tracks:  # a leftover on an existing body is not a new person
-            nearest = np.min(cost[:, leftovers], axis=0).tolist()
+            nearest = np.min(near[:, leftovers], axis=0).tolist()
             leftovers = [
                 j for j, c in zip(leftovers, nearest, strict=True) if not c <= cfg.birth_exclusion_m
             ]
         self._create_tracks(obs, leftovers, t)
         self._life_cycle(t)
+        self._identities(t)
         frame = self._output(t)
         if pending:  # last: the calibration samples of the bodies fitted, measured along
             row = {id(tr): i for i, tr in enumerate(self._tracks)}  # their fitted pose
@@ -353,6 +382,34 @@ class Aggregator:
                 )
                 tr.calibration.add_many(cleaned, ref, views, upright=upright)
         return frame
+
+    def _ambiguous(self, cost: NDArray[np.float64], body_of: list[int]) -> set[int]:
+        """The bodies given a detection that costs within ``ambiguity_margin_m`` as much
+        for another body (it adds nothing to their identity evidence)."""
+        bj = np.asarray(body_of)
+        used = np.flatnonzero(bj >= 0)
+        if cost.shape[0] < 2 or not used.size:
+            return set()
+        c = cost[:, used].copy()
+        cols = np.arange(used.size)
+        own = c[bj[used], cols]
+        c[bj[used], cols] = np.inf
+        near = c.min(axis=0) - own < self.config.ambiguity_margin_m
+        return set(bj[used][near].tolist())
+
+    def _seen_apart(self, body_of: list[int], group: NDArray[np.int64], t: float) -> None:
+        """Record the pairs of bodies that one device's message saw apart at ``t``."""
+        per_device: dict[int, list[int]] = {}
+        for j, b in enumerate(body_of):
+            if b >= 0:
+                per_device.setdefault(int(group[j]), []).append(self._tracks[b].id)
+        for ids in per_device.values():
+            for a in range(len(ids)):
+                for b in range(a + 1, len(ids)):
+                    self._apart[frozenset((ids[a], ids[b]))] = t
+        if len(self._apart) > 4 * len(self._tracks) ** 2 + 16:  # bounded: forget stale pairs
+            horizon = t - self.config.duplicate_apart_s
+            self._apart = {k: v for k, v in self._apart.items() if v >= horizon}
 
     def _predict(self, t: float) -> KinematicsBatch:
         """Predict every body to ``t`` (Kalman, real dt) and return its kinematics there."""
@@ -411,6 +468,7 @@ class Aggregator:
         obs: Observations,
         kin: KinematicsBatch,
         t: float,
+        ambiguous: set[int],
     ) -> list[tuple[Track, NDArray[np.float64], NDArray[np.float64]]]:
         """Clean, fit and filter every body that got detections, as one batch; returns
         each body's detections (swaps undone, gated, before the bone test) and the centres
@@ -472,10 +530,20 @@ class Aggregator:
         self.stats.swaps_corrected += merged.swaps
         self.stats.keypoints_removed += merged.removed
         self.stats.detections_used += len(rows)
+        # Bone lengths of the fused detections: identity evidence (none when ambiguous).
+        bones = self._bones
+        tg, w = merged.targets_m, merged.weights
+        lengths = np.where(
+            (w[:, bones.a] > 0) & (w[:, bones.b] > 0),
+            np.linalg.norm(tg[:, bones.a] - tg[:, bones.b], axis=-1), np.nan,
+        )  # fmt: skip
         for i in good.tolist():
-            tracks[i].hits += 1
-            tracks[i].last_seen_s = t
-        keep = [i for i, tr in enumerate(tracks) if tr.hits % 3 == 1]
+            tr = tracks[i]
+            tr.hits += 1
+            tr.last_seen_s = t
+            tr.tick_lengths_m = None if order[i] in ambiguous else lengths[i]
+            tr.last_devices = frozenset(obs.devices[j] for j in assigned[order[i]])
+        keep = [i for i, tr in enumerate(tracks) if tr.hits % 3 == 1 and order[i] not in ambiguous]
         if not keep:  # calibration samples every third fit: evenly over the stream
             return []
         centres = np.array([self._centre(obs.devices[j]) for j in rows])
@@ -530,6 +598,7 @@ class Aggregator:
         cfg = self.config
         tracks = self._tracks
         keep = []
+        confirmed_now = []
         for i, tr in enumerate(tracks):
             if (
                 tr.status is TrackStatus.TENTATIVE
@@ -537,6 +606,8 @@ class Aggregator:
                 and (len(tr.seen_by) >= 2 or tr.contradictions <= cfg.ghost_ratio * tr.support)
             ):
                 tr.status = TrackStatus.CONFIRMED
+                tr.reid_until_s = t + cfg.reid_grace_s
+                confirmed_now.append(i)
             timeout = (
                 cfg.coast_timeout_s
                 if tr.status is TrackStatus.CONFIRMED
@@ -545,8 +616,18 @@ class Aggregator:
             if tr.unseen_for(t) > timeout:
                 self.stats.bodies_deleted += 1
                 log.debug("body %d deleted at %.3f (unseen %.2f s)", tr.id, t, tr.unseen_for(t))
+                if tr.status is TrackStatus.CONFIRMED:
+                    self._identity.lose(self._lost_entry(tr, t), tr.calibration)
                 continue
             keep.append(i)
+        self._identity.expire(t)
+        retry = [i for i in keep if tracks[i].reid_until_s >= t and i not in confirmed_now
+                 and (tracks[i].hits + tracks[i].id) % 5 == 0]  # fmt: skip
+        for i in confirmed_now + retry:
+            if i in keep:
+                gone = self._reidentify(tracks[i], [tracks[k] for k in keep], t)
+                if gone is not None:
+                    keep.remove(tracks.index(gone))
         # Two bodies on one person: keep the elder (confirmed first, then older).
         keep.sort(key=lambda i: (tracks[i].status is not TrackStatus.CONFIRMED,
                                  tracks[i].born_s, tracks[i].id))  # fmt: skip
@@ -554,11 +635,17 @@ class Aggregator:
         poses = fk_batch(
             [tracks[i].body for i in keep], st.q[keep], self._lset, placements_m=st.placed_m[keep]
         ).positions_m
-        # Mean keypoint distance between every two bodies, then the elder-first sweep.
+        # Mean keypoint distance between every two bodies, then the elder-first sweep;
+        # bodies a device saw apart lately are two people however close.
         close = (mean_distances(poses) < cfg.duplicate_merge_m).tolist()
+        recent = t - cfg.duplicate_apart_s
+        ids = [tracks[i].id for i in keep]
         alive: list[int] = []
         for a in range(len(keep)):
-            if any(close[b][a] for b in alive):
+            if any(
+                close[b][a] and self._apart.get(frozenset((ids[a], ids[b])), -np.inf) < recent
+                for b in alive
+            ):
                 self.stats.bodies_deleted += 1
                 log.debug("body %d merged into an elder duplicate", tracks[keep[a]].id)
             else:
@@ -569,6 +656,126 @@ class Aggregator:
             self._tracks = [tracks[i] for i in rows]
             st.take(rows)
         self._poses = poses[alive]
+
+    # ------------------------------------------------------------------ identities
+    def _centroids(self) -> NDArray[np.float64]:
+        """(B, 2) horizontal pelvis centres of the tracks' poses (mean of the hips, or of
+        every landmark when the layout has no hips)."""
+        names = self._names
+        hips = [names.index(n) for n in ("left_hip", "right_hip") if n in names]
+        cols = hips if len(hips) == 2 else list(range(len(names)))
+        with np.errstate(invalid="ignore"):
+            return np.asarray(np.nanmean(self._poses[:, cols, :2], axis=1), dtype=float)
+
+    def _identities(self, t: float) -> None:
+        """Evidence, encounters and their decisions (:mod:`cometh.fusion.identity`)."""
+        cfg = self.config
+        tracks = self._tracks
+        xy = self._centroids()
+        rows = [i for i, tr in enumerate(tracks)
+                if tr.status is TrackStatus.CONFIRMED and np.isfinite(xy[i]).all()]  # fmt: skip
+        nan = np.full(len(self._bones.a), np.nan)
+        for i in rows:
+            tr = tracks[i]
+            if tr.last_seen_s == t:
+                lengths = nan if tr.tick_lengths_m is None else tr.tick_lengths_m
+                tr.trail = tr.trail.append(t, xy[i], lengths, cfg.evidence_window)
+        if len(rows) < 2 and not self._identity.encounters:
+            return
+        trails = {tracks[i].id: tracks[i].trail for i in rows}
+        self._identity.track_encounters(
+            t, [tracks[i].id for i in rows], xy[rows], trails, cfg.encounter_m,
+            1.25 * cfg.encounter_m,
+        )  # fmt: skip
+        for enc in self._identity.due(t, cfg.encounter_settle_s, cfg.encounter_max_s):
+            self._decide(enc, t)
+
+    def _decide(self, enc: Encounter, t: float) -> None:
+        """Give each member of a finished encounter the id its evidence fits best."""
+        by_id = {tr.id: tr for tr in self._tracks if tr.status is TrackStatus.CONFIRMED}
+        members, before, after = [], [], []
+        for m in sorted(enc.members):
+            tr = by_id.get(m)
+            ev = tr.trail.evidence(since_s=enc.close_s) if tr is not None else None
+            if tr is not None and ev is not None and m in enc.before:
+                members.append(tr)
+                before.append(enc.before[m])
+                after.append(ev)
+        if len(members) < 2:
+            return
+        self.stats.encounters_decided += 1
+        choice = decide(identity_costs(before, after), self.config.encounter_margin)
+        if not choice.swapped:
+            return
+        ids = [tr.id for tr in members]
+        calibrations = [tr.calibration for tr in members]
+        for i, j in enumerate(choice.assignment):  # id of row i to the track of column j
+            tr = members[j]
+            tr.id, tr.calibration, tr.scale_version = ids[i], calibrations[i], ()
+            self._rescale(tr)
+        self.stats.ids_exchanged += 1
+        log.info("ids %s re-assigned to %s at %.3f s after their encounter (cost %.1f -> %.1f)",
+                 ids, [ids[i] for i in np.argsort(choice.assignment)], t, choice.kept_cost,
+                 choice.cost)  # fmt: skip
+
+    def _lost_entry(self, tr: Track, t: float) -> LostTrack:
+        """The gallery entry of a confirmed body deleted at ``t``."""
+        ev = tr.trail.evidence()
+        xy = ev.xy_m if ev is not None else (tr.trail.xy_m[-1] if len(tr.trail.t_s) else
+                                             np.zeros(2))  # fmt: skip
+        v = ev.v_mps if ev is not None else np.zeros(2)
+        return LostTrack(
+            tr.id, signature_of(tr.calibration, self._signature_names, tr.trail.descriptor),
+            np.array([xy[0], xy[1], 0.0]), np.array([v[0], v[1], 0.0]), t,
+            min(tr.last_seen_s, t), tr.last_devices,
+        )  # fmt: skip
+
+    def _reidentify(self, tr: Track, alive: list[Track], t: float) -> Track | None:
+        """Give a newly confirmed body the id of the one lost or coasting body it matches
+        (module :mod:`cometh.fusion.identity`); returns the coasting body it replaces."""
+        cfg = self.config
+        coasting = {o.id: o for o in alive if o is not tr and o.status is TrackStatus.CONFIRMED
+                    and o.unseen_for(t) >= cfg.reid_coast_s and len(o.trail.t_s)}  # fmt: skip
+        if not len(self._identity.gallery) and not coasting:
+            tr.reid_until_s = -np.inf
+            return None
+        g = self._identity.gallery
+        pool = Gallery(g.window_s, g.walk_speed_mps, g.position_slack_m, g.shape_gate,
+                       g.ambiguity_ratio, g.descriptor_gate, g.score_floor)  # fmt: skip
+        for e in g.entries:
+            pool.add(e)
+        for o in coasting.values():
+            pool.add(self._lost_entry(o, t))
+        xy = tr.trail.xy_m[-1] if len(tr.trail.t_s) else self._centroids()[self._tracks.index(tr)]
+        if not np.isfinite(xy).all():
+            tr.reid_until_s = -np.inf
+            return None
+        sig = signature_of(tr.calibration, self._signature_names, tr.trail.descriptor)
+        found = pool.match(sig, np.array([xy[0], xy[1], 0.0]), t)
+        log.debug("body %d at %.3f s: re-identification %s %s", tr.id, t, found.reason,
+                  found.candidates)  # fmt: skip
+        if found.id is None:
+            if found.reason != "ambiguous":
+                tr.reid_until_s = -np.inf
+            return None
+        tr.reid_until_s = -np.inf
+        old = coasting.get(found.id)
+        if old is not None:  # the coasting body was this person: it hands over
+            calibration = old.calibration
+            self.stats.bodies_handed_over += 1
+            self.stats.bodies_deleted += 1
+        else:
+            _, calibration = self._identity.take(found.id)
+            self.stats.bodies_reidentified += 1
+        log.info("body %d at %.3f s is body %d again (%s)", tr.id, t, found.id,
+                 "coasting" if old is not None else "lost")  # fmt: skip
+        tr.id, tr.calibration, tr.scale_version = (
+            found.id,
+            calibration.with_layout(self._layout_int),
+            (),
+        )
+        self._rescale(tr)
+        return old
 
     def _output(self, t: float) -> Frame:
         cfg = self.config
@@ -609,6 +816,8 @@ class _Snapshot:
     geometry: list[tuple[float, dict[str, float], dict[str, float]]]
     next_id: int
     poses: NDArray[np.float64]
+    apart: dict[frozenset[int], float]
+    identity: IdentityKeeper
 
     @classmethod
     def take(cls, agg: Aggregator) -> _Snapshot:
@@ -625,7 +834,8 @@ class _Snapshot:
         geometry = [
             (tr.body.height_m, tr.body.segment_scales, tr.body.proportions) for tr in agg._tracks
         ]
-        return cls(states, list(agg._tracks), copies, geometry, agg._next_id, agg._poses)
+        return cls(states, list(agg._tracks), copies, geometry, agg._next_id, agg._poses,
+                   dict(agg._apart), agg._identity.copy())  # fmt: skip
 
     def restore(self, agg: Aggregator) -> None:
         agg._states = self.states
@@ -638,3 +848,5 @@ class _Snapshot:
         agg._tracks = self.tracks
         agg._next_id = self.next_id
         agg._poses = self.poses
+        agg._apart = self.apart
+        agg._identity = self.identity

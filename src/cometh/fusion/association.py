@@ -1,9 +1,15 @@
 """Association of one device's detections to tracked bodies (paper 3.2), and grouping of
 the detections no body claimed into new people.
 
-The cost between a body b and a detection j is the **second smallest** keypoint distance
-between the detection and the body's predicted pose (the smallest may be a lucky
-outlier; paper eq. 1): ``W[b, j] = κ₂({‖X_j[k] − FK(B_b)[k]‖ : k observed in X_j})``.
+The paper's cost between a body b and a detection j is the **second smallest** keypoint
+distance between the detection and the body's predicted pose (the smallest may be a
+lucky outlier; paper eq. 1): ``W[b, j] = κ₂({‖X_j[k] − FK(B_b)[k]‖ : k observed in X_j})``.
+The aggregator uses the **median** of those distances by default
+(``FusionConfig.association_cost``): κ₂ rests on two keypoints, and when two people are
+in contact a neighbour's hand or shoulder is often the second-nearest keypoint, so
+detections were given to the wrong body (constructed passes at 0.3–0.4 m, 3 cameras:
+76 id changes in 24 runs with κ₂, none with the median; BENCHMARKS.md "Identities").
+The median is as robust to outlier keypoints (up to half of them).
 Pairs costing more than the gate are never assigned; the Hungarian algorithm (compiled,
 :func:`cometh.fusion.kernels.hungarian`) picks the cheapest assignment of the rest.
 """
@@ -15,9 +21,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from cometh.errors import ConfigError
 from cometh.fusion.kernels import hungarian
 
 __all__ = [
+    "ASSOCIATION_STATISTICS",
     "Association",
     "Groups",
     "assign",
@@ -28,6 +36,8 @@ __all__ = [
 ]
 
 _BIG = 1e9
+ASSOCIATION_STATISTICS = ("median", "kappa2")
+"""The per-pair statistics of keypoint distances :func:`association_cost` offers."""
 
 
 @dataclass(frozen=True)
@@ -59,19 +69,35 @@ def kappa2(distances: NDArray[np.floating], axis: int = -1) -> NDArray[np.float6
 
 
 def association_cost(
-    detections_m: NDArray[np.floating], predicted_m: NDArray[np.floating]
+    detections_m: NDArray[np.floating],
+    predicted_m: NDArray[np.floating],
+    statistic: str = "kappa2",
 ) -> NDArray[np.float64]:
-    """Cost matrix (B, D) between predicted poses (B, K, 3) and detections (D, K, 3).
+    """Cost matrix (B, D) between predicted poses (B, K, 3) and detections (D, K, 3):
+    per pair, ``statistic`` of the keypoint distances, ``"kappa2"`` (the paper's κ₂) or
+    ``"median"``.
 
     Missing keypoints (NaN) of a detection are ignored; a detection with no finite
     keypoint costs inf.
+
+    Raises:
+        ConfigError: an unknown statistic.
     """
+    if statistic not in ASSOCIATION_STATISTICS:
+        raise ConfigError(f"unknown association statistic {statistic!r}; valid: "
+                          f"{', '.join(ASSOCIATION_STATISTICS)}")  # fmt: skip
     det = np.asarray(detections_m, dtype=float)
     pred = np.asarray(predicted_m, dtype=float)
     if det.shape[0] == 0 or pred.shape[0] == 0:
         return np.zeros((pred.shape[0], det.shape[0]))
     dist = np.linalg.norm(pred[:, None, :, :] - det[None, :, :, :], axis=-1)  # (B, D, K)
-    return kappa2(dist, axis=-1)
+    if statistic == "kappa2":
+        return kappa2(dist, axis=-1)
+    d = np.where(np.isfinite(dist), dist, np.nan)
+    none: NDArray[np.bool_] = np.asarray(~np.isfinite(d).any(axis=-1))
+    with np.errstate(all="ignore"):
+        med = np.nanmedian(np.where(none[..., None], 0.0, d), axis=-1)
+    return np.where(none, np.inf, med)
 
 
 def assign(cost: NDArray[np.floating], gate: float) -> Association:

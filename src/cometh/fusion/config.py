@@ -82,8 +82,12 @@ class FusionConfig:
             joint depths below the skin, :mod:`cometh.fusion.preprocess`); 0 turns the
             correction off for all.
     Association (3.2):
-        gate_m: a detection is assigned to a body only if its association cost (the
-            second-smallest keypoint distance to the body's predicted pose) is below this.
+        association_cost: the per-pair statistic of the keypoint distances between a
+            detection and a body's predicted pose: ``"median"`` (default) or the paper's
+            ``"kappa2"`` (second smallest; :mod:`cometh.fusion.association`).
+        gate_m: a detection is assigned to a body only if its κ₂ cost (second-smallest
+            keypoint distance to the body's predicted pose) is below this; among the pairs
+            it lets through the Hungarian minimises ``association_cost``.
         new_body_gate_m: unassigned detections of different devices closer than this
             (same cost) are one new person.
         birth_exclusion_m: an unassigned detection whose association cost to an existing
@@ -99,7 +103,27 @@ class FusionConfig:
             Kalman prediction until then).
         output_tentative: whether tentative bodies appear in frames.
         duplicate_merge_m: two bodies whose predicted poses are closer than this (mean
-            keypoint distance) are one person; the younger is deleted.
+            keypoint distance) are one person; the younger is deleted, unless
+        duplicate_apart_s: one device saw the two apart (each got its own detection of one
+            message) within this long: two people in contact are not a duplicate.
+    Identities (:mod:`cometh.fusion.identity`, docs/fusion.md "Identities"):
+        ambiguity_margin_m: a detection whose cost to a second body is within this of its
+            cost to its own adds nothing to either's identity evidence (calibration,
+            bone lengths, appearance).
+        evidence_window: ticks of identity evidence (position, bone lengths) per body.
+        encounter_m: bodies whose pelvis centres come closer than this (horizontal) open
+            an encounter; it lasts while they stay within 1.25 times this.
+        encounter_settle_s: once apart this long, the evidence from before and after the
+            encounter decides who is who (a swap made during it is undone);
+        encounter_max_s: an encounter lasting longer is decided anyway.
+        encounter_margin: a permutation of the ids replaces keeping them only when its
+            cost (:mod:`cometh.fusion.encounters`) is lower by more than this.
+        reid_window_s: a confirmed body deleted unseen keeps its signature this long;
+        reid_walk_speed_mps: the walking speed of its reachability gate.
+        reid_coast_s: a confirmed body unseen this long may be handed over to a new body
+            that matches it (the new body takes its id, the coasting one is deleted).
+        reid_grace_s: a new body whose re-identification was ambiguous is tried again
+            for this long after its confirmation (its id may then change once).
     Calibration and outliers (3.3.1; :mod:`cometh.model.calibration`):
         calibration_window: samples kept per body proportion (bounded memory; an even
             number): an evenly thinned sample of the person's whole stream.
@@ -177,6 +201,7 @@ class FusionConfig:
     range_scale: float = 1.6
     min_confidence: float = 0.0
     surface_correction_scale: float = 1.0
+    association_cost: str = "median"
     gate_m: float = 0.6
     new_body_gate_m: float = 0.5
     birth_exclusion_m: float = 0.8
@@ -186,6 +211,17 @@ class FusionConfig:
     coast_timeout_s: float = 1.0
     output_tentative: bool = False
     duplicate_merge_m: float = 0.25
+    duplicate_apart_s: float = 1.0
+    ambiguity_margin_m: float = 0.1
+    evidence_window: int = 45
+    encounter_m: float = 0.9
+    encounter_settle_s: float = 0.6
+    encounter_max_s: float = 10.0
+    encounter_margin: float = 4.0
+    reid_window_s: float = 60.0
+    reid_walk_speed_mps: float = 1.8
+    reid_coast_s: float = 0.3
+    reid_grace_s: float = 2.0
     calibration_window: int = 256
     calibration_prior_weight: float = 1.0
     bone_tolerance: float = 0.25
@@ -232,6 +268,9 @@ class FusionConfig:
         for f in fields(self):  # 1 and 1.0 alike (JSON): one compiled kernel per signature
             if f.type == "float":
                 object.__setattr__(self, f.name, float(getattr(self, f.name)))
+        if self.association_cost not in ("median", "kappa2"):
+            raise ConfigError("association_cost must be 'median' or 'kappa2', got "
+                              f"{self.association_cost!r}")  # fmt: skip
         if self.weighting not in ("noise", "identity"):
             raise ConfigError(f"weighting must be 'noise' or 'identity', got {self.weighting!r}")
         if self.qp_solver not in ("active-set", "daqp"):

@@ -18,6 +18,7 @@ from enum import Enum
 import numpy as np
 from numpy.typing import NDArray
 
+from cometh.fusion.identity import Trail
 from cometh.model import BodyModel
 from cometh.model.calibration import BodyCalibrator
 
@@ -48,6 +49,10 @@ class Track:
     seen_by: set[str] = field(default_factory=set)  # devices that detected it while tentative
     support: int = 0  # detections while tentative
     contradictions: int = 0  # ticks a device that should have seen it did not
+    trail: Trail = field(default_factory=Trail)  # identity evidence (fusion.identity)
+    tick_lengths_m: NDArray[np.float64] | None = None  # bone lengths fused this tick
+    last_devices: frozenset[str] = frozenset()  # devices that detected it last
+    reid_until_s: float = -np.inf  # re-identification retried until (an ambiguous match)
 
     def unseen_for(self, t_s: float) -> float:
         return t_s - self.last_seen_s

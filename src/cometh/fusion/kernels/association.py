@@ -14,7 +14,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["assign_by_group", "hungarian", "kappa2_cost", "mean_distances"]
+__all__ = ["assign_by_group", "hungarian", "kappa2_cost", "mean_distances", "median_cost"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -52,6 +52,45 @@ def kappa2_cost(
             c = _kappa2(det, j, pred, b, empty)
             if perm.shape[0] > 0:
                 c = min(c, _kappa2(det, j, pred, b, perm))
+            out[b, j] = c
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _median(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: int,
+            perm: NDArray[np.int64],
+            buf: NDArray[np.float64]) -> float:  # fmt: skip  # pragma: no cover - compiled
+    n = 0
+    for k in range(det.shape[1]):
+        kk = perm[k] if perm.shape[0] > 0 else k
+        dx = pred[b, k, 0] - det[j, kk, 0]
+        dy = pred[b, k, 1] - det[j, kk, 1]
+        dz = pred[b, k, 2] - det[j, kk, 2]
+        d = dx * dx + dy * dy + dz * dz
+        if d < np.inf:  # not NaN (a missing keypoint) nor inf
+            buf[n] = d
+            n += 1
+    if n == 0:
+        return np.inf
+    return np.sqrt(np.median(buf[:n]))
+
+
+@numba.njit(cache=True)
+def median_cost(
+    det: NDArray[np.float64], pred: NDArray[np.float64], perm: NDArray[np.int64]
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """Cost (B, D): the median keypoint distance between predictions (B, K, 3) and
+    detections (D, K, 3) over the keypoints a detection has (inf: none), with ``perm`` as
+    in :func:`kappa2_cost`."""
+    n_b, n_d = pred.shape[0], det.shape[0]
+    out = np.empty((n_b, n_d))
+    empty = np.empty(0, dtype=np.int64)
+    buf = np.empty(det.shape[1])
+    for b in range(n_b):
+        for j in range(n_d):
+            c = _median(det, j, pred, b, empty, buf)
+            if perm.shape[0] > 0:
+                c = min(c, _median(det, j, pred, b, perm, buf))
             out[b, j] = c
     return out
 

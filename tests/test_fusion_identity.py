@@ -1,0 +1,162 @@
+"""Identities through close encounters and absences (issue 16): the delayed decision's
+mathematics, and the aggregator on constructed scenes whose answer is known."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linear_sum_assignment
+
+from cometh.fusion import Aggregator
+from cometh.fusion.encounters import Evidence, decide, identity_costs, summarise
+from crossing import IdentityScene, Walker, make_scene
+
+
+def _ids_over_time(
+    scene: IdentityScene, config: dict[str, object]
+) -> tuple[list[dict[int, int]], Aggregator]:
+    """Run the aggregator over ``scene``; per tick, truth person -> output id (matched by
+    mean keypoint distance under 0.3 m)."""
+    agg = Aggregator(scene.rig, config)
+    msgs = sorted(scene.messages, key=lambda m: m.timestamp)
+    k, out = 0, []
+    for t, truth in zip(scene.ticks, scene.truth, strict=True):
+        while k < len(msgs) and msgs[k].timestamp <= t + 1e-9:
+            agg.add(msgs[k])
+            k += 1
+        frame = agg.step(t + 0.035)
+        ids: dict[int, int] = {}
+        if frame.bodies and truth:
+            people = list(truth.items())
+            d = np.array([[np.nanmean(np.linalg.norm(p - b.keypoints_m, axis=1))
+                           for b in frame.bodies] for _, p in people])  # fmt: skip
+            rows, cols = linear_sum_assignment(np.nan_to_num(d, nan=9.0))
+            ids = {people[r][0]: frame.bodies[c].id for r, c in zip(rows, cols, strict=True)
+                   if d[r, c] < 0.3}  # fmt: skip
+        out.append(ids)
+    return out, agg
+
+
+def _changes(history: list[dict[int, int]]) -> int:
+    last: dict[int, int] = {}
+    n = 0
+    for ids in history:
+        for person, i in ids.items():
+            n += person in last and last[person] != i
+            last[person] = i
+    return n
+
+
+# ---------------------------------------------------------------- the decision
+def _evidence(xy: tuple[float, float], v: tuple[float, float], t: float,
+              lengths: list[float]) -> Evidence:  # fmt: skip
+    n = len(lengths)
+    return Evidence(t, np.array(xy), np.array(v), np.array(lengths), np.full(n, 0.005), None, 10)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 5), st.integers(0, 10_000))
+def test_decide_finds_the_brute_force_minimum(k: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    c = rng.uniform(0, 20, size=(k, k))
+    d = decide(c, margin=0.0)
+    best = min(itertools.permutations(range(k)), key=lambda p: c[np.arange(k), list(p)].sum())
+    best_cost = c[np.arange(k), list(best)].sum()
+    assert d.kept_cost == pytest.approx(np.trace(c))
+    if d.swapped:
+        assert d.cost == pytest.approx(best_cost)
+    else:  # kept: the best is keeping, or a runner-up ties with it (ambiguous)
+        assert d.ambiguous or np.trace(c) == pytest.approx(best_cost)
+
+
+def test_decide_needs_the_margin_per_moved_id() -> None:
+    swap = np.array([[10.0, 0.0], [0.0, 10.0]])  # exchanging saves 20
+    assert decide(swap, margin=4.0).assignment == (1, 0)
+    assert not decide(swap, margin=11.0).swapped  # 20 <= 11 per moved id x 2
+    tie = np.array([[5.0, 0.0, 0.0], [0.0, 5.0, 0.0], [0.0, 0.0, 5.0]])
+    assert decide(tie, margin=1.0).ambiguous  # two 3-cycles cost the same
+
+
+def test_identity_costs_prefer_the_walker_who_kept_her_heading() -> None:
+    # Before: a at (-1, 0) going +x, b at (0, -1) going +y; 2 s later one track is at
+    # (1, 0) going +x and the other at (0, 1) going +y.
+    before = [_evidence((-1, 0), (1, 0), 0.0, [0.30, 0.26]),
+              _evidence((0, -1), (0, 1), 0.0, [0.32, 0.28])]  # fmt: skip
+    after = [_evidence((0, 1), (0, 1), 2.0, [0.32, 0.28]),
+             _evidence((1, 0), (1, 0), 2.0, [0.30, 0.26])]  # fmt: skip
+    c = identity_costs(before, after)
+    assert c[0, 1] < c[0, 0] and c[1, 0] < c[1, 1]
+    assert decide(c).assignment == (1, 0)  # a's id to the track now going +x
+
+
+def test_summarise_fits_position_and_velocity() -> None:
+    t = np.linspace(0, 1, 31)
+    xy = np.stack([2 + 0.8 * t, -1 + 0.1 * t], axis=1)
+    lengths = np.full((31, 3), 0.3)
+    lengths[:, 2] = np.nan
+    ev = summarise(t, xy, lengths, None, since_s=0.5)
+    assert ev is not None and ev.samples == 15
+    np.testing.assert_allclose(ev.xy_m, [2.8, -0.9], atol=1e-9)
+    np.testing.assert_allclose(ev.v_mps, [0.8, 0.1], atol=1e-9)
+    assert ev.lengths_m[0] == pytest.approx(0.3) and np.isnan(ev.lengths_m[2])
+    assert summarise(t, xy, lengths, None, since_s=0.95) is None  # too few samples
+
+
+# --------------------------------------------------------------- the aggregator
+CROSSING = [Walker(1.75, (-2.5, 0.0), (1.0, 0.0)), Walker(1.72, (0.0, -2.5), (0.0, 1.0))]
+NOISY = {"cameras": 3, "seconds": 5.0, "noise_m": 0.04, "offset_m": 0.08, "missing": 0.2,
+         "swap_prob": 0.05}  # fmt: skip
+
+
+def test_a_swap_made_during_a_crossing_is_undone() -> None:
+    # κ₂ association (the paper's) swaps these two walkers at the crossing for seed 0;
+    # the encounter re-check must exchange the ids back once they have separated.
+    scene = make_scene(CROSSING, seed=0, **NOISY)  # type: ignore[arg-type]
+    plain, _ = _ids_over_time(scene, {"association_cost": "kappa2", "encounter_m": 1e-6})
+    assert plain[-1] == {0: plain[10][1], 1: plain[10][0]}, "the scene no longer swaps"
+    fixed, agg = _ids_over_time(scene, {"association_cost": "kappa2"})
+    assert fixed[-1] == fixed[10] and len(set(fixed[10].values())) == 2
+    assert agg.stats.encounters_decided >= 1 and agg.stats.ids_exchanged == 1
+
+
+@pytest.mark.parametrize("kind", ["side", "cross", "overtake"])
+def test_close_passes_keep_their_ids(kind: str) -> None:
+    walkers = {
+        "side": [Walker(1.75, (-3, -0.2), (1.0, 0.0)), Walker(1.74, (-3, 0.2), (1.0, 0.0))],
+        "cross": CROSSING,
+        "overtake": [Walker(1.75, (-3, -0.15), (1.4, 0.0)), Walker(1.72, (-2, 0.15), (0.8, 0.0))],
+    }[kind]
+    for seed in range(3):
+        history, agg = _ids_over_time(make_scene(walkers, seed=seed, **NOISY), {})  # type: ignore[arg-type]
+        assert _changes(history) == 0, (kind, seed)
+        assert agg.stats.bodies_created == 2
+
+
+def test_a_person_who_leaves_longer_than_the_coast_timeout_returns_with_her_id() -> None:
+    walkers = [
+        Walker(1.80, (-1.0, -0.5), (0.1, 0.0), away=((1.5, 4.5),)),  # 3 s away
+        Walker(1.60, (0.5, 1.0), (0.0, -0.05)),
+    ]
+    scene = make_scene(walkers, cameras=3, seconds=7.0, seed=1)
+    history, agg = _ids_over_time(scene, {})
+    before, after = history[30][0], history[-1][0]
+    assert before == after and history[-1][1] == history[30][1]
+    assert agg.stats.bodies_reidentified == 1 and agg.stats.bodies_deleted >= 1
+    # Without the gallery the same scene gives her a new id.
+    history, _ = _ids_over_time(scene, {"reid_window_s": 1e-6})
+    assert history[-1][0] != before
+
+
+def test_someone_else_appearing_where_a_lost_person_was_gets_a_new_id() -> None:
+    walkers = [
+        Walker(1.90, (0.0, 0.0), (0.05, 0.0), leave_s=1.5),
+        Walker(1.55, (0.2, 0.0), (0.05, 0.0), enter_s=3.5),  # a much smaller person
+    ]
+    scene = make_scene(walkers, cameras=3, seconds=6.0, seed=2)
+    history, agg = _ids_over_time(scene, {})
+    assert history[30][0] != history[-1][1]
+    assert agg.stats.bodies_reidentified == 0

@@ -27,7 +27,7 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cometh.errors import ConfigError
+from cometh.fusion.appearance import blend
 from cometh.fusion.births import births
 from cometh.fusion.config import FusionConfig, coerce_config
 from cometh.fusion.encounters import Encounter, decide, identity_costs
@@ -92,6 +93,8 @@ class AggregatorStats(IntakeStats):
         qp_fallbacks: body fits whose QP the active-set solver handed to DAQP.
         layout_changes: devices that switched keypoint layout mid-stream.
         tick_errors: ticks whose update failed unexpectedly and was discarded.
+        descriptors_rejected: appearance descriptors ignored (another width than the
+            stream's first, zero or not finite).
         encounters_decided: close encounters whose ids were re-checked afterwards, and
             ids_exchanged: ids exchanged back by those checks (swaps undone).
         bodies_reidentified: new bodies that took the id of a lost one (gallery) and
@@ -108,6 +111,7 @@ class AggregatorStats(IntakeStats):
     qp_fallbacks: int = 0
     layout_changes: int = 0
     tick_errors: int = 0
+    descriptors_rejected: int = 0
     encounters_decided: int = 0
     ids_exchanged: int = 0
     bodies_reidentified: int = 0
@@ -147,6 +151,7 @@ class Aggregator:
         # Pairs of body ids one device last saw apart (each got a detection of one
         # message), and when: two people in contact are not merged as a duplicate.
         self._apart: dict[frozenset[int], float] = {}
+        self._descriptor_dim: int | None = None  # appearance width of the stream
         self._identity = IdentityKeeper(
             Gallery(window_s=cfg.reid_window_s, walk_speed_mps=cfg.reid_walk_speed_mps)
         )
@@ -313,7 +318,16 @@ class Aggregator:
         n_int = len(self._names)
         devs = [self.rig.get(m.device) if self.rig is not None else None for m in ready]
         maps = [self._maps[(m.layout, self._convention_of(m.device))] for m in ready]
-        obs = preprocess_messages(ready, devs, cfg, maps, n_int, self._radius_m)
+        obs = preprocess_messages(ready, devs, cfg, maps, n_int, self._radius_m,
+                                  self._descriptor_dim)  # fmt: skip
+        if self._descriptor_dim is None and obs.descriptor_dim:
+            self._descriptor_dim = obs.descriptor_dim  # the stream's width: the first seen
+        if obs.descriptor_rejects:
+            self.stats.descriptors_rejected += obs.descriptor_rejects
+            if decade(self.stats.descriptors_rejected):
+                log.warning("%d appearance descriptors ignored so far (a width other than the "
+                            "stream's %s, zero or not finite)", self.stats.descriptors_rejected,
+                            self._descriptor_dim)  # fmt: skip
         self.stats.detections_dropped += obs.dropped
         for tr in self._tracks:  # new statures take effect before the prediction
             if (tr.hits <= 5 or (tr.hits + tr.id) % 30 == 0) and tr.rescaled_at != tr.hits:
@@ -543,6 +557,15 @@ class Aggregator:
             tr.last_seen_s = t
             tr.tick_lengths_m = None if order[i] in ambiguous else lengths[i]
             tr.last_devices = frozenset(obs.devices[j] for j in assigned[order[i]])
+            if obs.descriptor_dim and order[i] not in ambiguous:
+                d = obs.descriptors[assigned[order[i]]]
+                d = d[np.isfinite(d).all(axis=1)]
+                if len(d):
+                    old = tr.trail.descriptor
+                    mean = blend(np.full(d.shape[1], np.nan) if old is None or
+                                 old.shape != d.shape[1:] else old, d.mean(axis=0),
+                                 cfg.descriptor_weight)  # fmt: skip
+                    tr.trail = replace(tr.trail, descriptor=mean)
         keep = [i for i, tr in enumerate(tracks) if tr.hits % 3 == 1 and order[i] not in ambiguous]
         if not keep:  # calibration samples every third fit: evenly over the stream
             return []

@@ -111,6 +111,10 @@ class FusionConfig:
             cost to its own adds nothing to either's identity evidence (calibration,
             bone lengths, appearance).
         evidence_window: ticks of identity evidence (position, bone lengths) per body.
+        descriptor_weight: weight of a tick's appearance descriptors (their mean) in a
+            body's running appearance (a normalised exponential mean,
+            :func:`cometh.fusion.appearance.blend`); the appearance enters the encounter
+            decisions and re-identification by cosine similarity.
         encounter_m: bodies whose pelvis centres come closer than this (horizontal) open
             an encounter; it lasts while they stay within 1.25 times this.
         encounter_settle_s: once apart this long, the evidence from before and after the
@@ -214,6 +218,7 @@ class FusionConfig:
     duplicate_apart_s: float = 1.0
     ambiguity_margin_m: float = 0.1
     evidence_window: int = 45
+    descriptor_weight: float = 0.1
     encounter_m: float = 0.9
     encounter_settle_s: float = 0.6
     encounter_max_s: float = 10.0
@@ -286,6 +291,8 @@ class FusionConfig:
             if not isinstance(value, str) or value not in convention_names():
                 raise ConfigError(f"{name} must be one of {', '.join(convention_names())}; "
                                   f"got {value!r}")  # fmt: skip
+        if not 0 < self.descriptor_weight <= 1:
+            raise ConfigError(f"descriptor_weight must lie in (0, 1], got {self.descriptor_weight}")
         if not 0 < self.gamma <= 1:
             raise ConfigError(f"gamma must lie in (0, 1], got {self.gamma}")
 

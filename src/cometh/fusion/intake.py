@@ -295,7 +295,9 @@ class Intake:
                 d = dets[j]
                 ok = finite[j]
                 conf = None if d.confidence is None else np.where(ok, d.confidence, 0.0)
-                dets[j] = Detection(np.where(ok[:, None], d.keypoints_m, np.nan), conf)
+                dets[j] = Detection(
+                    np.where(ok[:, None], d.keypoints_m, np.nan), conf, d.descriptor
+                )
                 kp[j][~ok] = np.nan
         self._nonfinite(msg.device, int(bad.sum()))
         with np.errstate(invalid="ignore"):
@@ -400,7 +402,7 @@ def _checked(msg: Message) -> Message:
             if ((conf[ok] < 0.0) | (conf[ok] > 1.0)).any():
                 raise _Drop("malformed", f"detection {j} has confidences outside [0, 1]")
         same = kp is det.keypoints_m and conf is det.confidence
-        dets.append(det if same else Detection(kp, conf))
+        dets.append(det if same else Detection(kp, conf, det.descriptor))
     name = get_layout(msg.layout).name
     unchanged = all(a is b for a, b in zip(dets, msg.detections, strict=True))
     if isinstance(ts, float) and name == msg.layout and unchanged:

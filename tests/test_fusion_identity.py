@@ -138,13 +138,13 @@ def test_close_passes_keep_their_ids(kind: str) -> None:
 
 def test_a_person_who_leaves_longer_than_the_coast_timeout_returns_with_her_id() -> None:
     walkers = [
-        Walker(1.80, (-1.0, -0.5), (0.1, 0.0), away=((1.5, 4.5),)),  # 3 s away
+        Walker(1.80, (-1.0, -0.5), (0.1, 0.0), away=((2.5, 5.5),)),  # 3 s away
         Walker(1.60, (0.5, 1.0), (0.0, -0.05)),
     ]
-    scene = make_scene(walkers, cameras=3, seconds=7.0, seed=1)
+    scene = make_scene(walkers, cameras=3, seconds=8.0, seed=1)
     history, agg = _ids_over_time(scene, {})
-    before, after = history[30][0], history[-1][0]
-    assert before == after and history[-1][1] == history[30][1]
+    before, after = history[60][0], history[-1][0]
+    assert before == after and history[-1][1] == history[60][1]
     assert agg.stats.bodies_reidentified == 1 and agg.stats.bodies_deleted >= 1
     # Without the gallery the same scene gives her a new id.
     history, _ = _ids_over_time(scene, {"reid_window_s": 1e-6})

@@ -639,13 +639,16 @@ class Aggregator:
             if tr.unseen_for(t) > timeout:
                 self.stats.bodies_deleted += 1
                 log.debug("body %d deleted at %.3f (unseen %.2f s)", tr.id, t, tr.unseen_for(t))
-                if tr.status is TrackStatus.CONFIRMED:
+                if tr.status is TrackStatus.CONFIRMED and (
+                    tr.last_seen_s - tr.born_s >= cfg.reid_min_tracked_s
+                ):  # a short-lived body (a ghost, a stray view) leaves no signature
                     self._identity.lose(self._lost_entry(tr, t), tr.calibration)
                 continue
             keep.append(i)
         self._identity.expire(t)
         retry = [i for i in keep if tracks[i].reid_until_s >= t and i not in confirmed_now
-                 and (tracks[i].hits + tracks[i].id) % 5 == 0]  # fmt: skip
+                 and (tracks[i].hold_until_s >= t or (tracks[i].hits + tracks[i].id) % 5 == 0)
+                 ]  # fmt: skip
         for i in confirmed_now + retry:
             if i in keep:
                 gone = self._reidentify(tracks[i], [tracks[k] for k in keep], t)
@@ -778,10 +781,12 @@ class Aggregator:
         log.debug("body %d at %.3f s: re-identification %s %s", tr.id, t, found.reason,
                   found.candidates)  # fmt: skip
         if found.id is None:
-            if found.reason != "ambiguous":
-                tr.reid_until_s = -np.inf
-            return None
-        tr.reid_until_s = -np.inf
+            if found.reason not in ("ambiguous", "shape"):  # more samples may settle these
+                tr.reid_until_s = tr.hold_until_s = -np.inf
+            elif tr.hold_until_s == -np.inf and tr.hits <= cfg.confirm_hits + 1:
+                tr.hold_until_s = t + cfg.reid_hold_s  # not output while it may still be
+            return None  # someone who came back
+        tr.reid_until_s = tr.hold_until_s = -np.inf
         old = coasting.get(found.id)
         if old is not None:  # the coasting body was this person: it hands over
             calibration = old.calibration
@@ -805,7 +810,7 @@ class Aggregator:
         out = [
             i
             for i, tr in enumerate(self._tracks)
-            if tr.status is TrackStatus.CONFIRMED or cfg.output_tentative
+            if (tr.status is TrackStatus.CONFIRMED and tr.hold_until_s < t) or cfg.output_tentative
         ]
         if not out:
             return Frame(t, self.out_layout.name, [])

@@ -124,10 +124,16 @@ class FusionConfig:
             cost (:mod:`cometh.fusion.encounters`) is lower by more than this.
         reid_window_s: a confirmed body deleted unseen keeps its signature this long;
         reid_walk_speed_mps: the walking speed of its reachability gate.
+        reid_min_tracked_s: only bodies tracked this long (birth to last detection)
+            leave a signature: a ghost's would compete with the real person's.
         reid_coast_s: a confirmed body unseen this long may be handed over to a new body
             that matches it (the new body takes its id, the coasting one is deleted).
-        reid_grace_s: a new body whose re-identification was ambiguous is tried again
-            for this long after its confirmation (its id may then change once).
+        reid_grace_s: a new body whose re-identification was ambiguous, or failed only
+            on shape (its own proportions are still few samples), is tried again for
+            this long after its confirmation (its id may then change once);
+        reid_hold_s: for the first this long of that, it is retried every tick and not
+            output (a returning person appears a little later rather than under a
+            new id that changes).
     Calibration and outliers (3.3.1; :mod:`cometh.model.calibration`):
         calibration_window: samples kept per body proportion (bounded memory; an even
             number): an evenly thinned sample of the person's whole stream.
@@ -226,7 +232,9 @@ class FusionConfig:
     reid_window_s: float = 60.0
     reid_walk_speed_mps: float = 1.8
     reid_coast_s: float = 0.3
+    reid_min_tracked_s: float = 2.0
     reid_grace_s: float = 2.0
+    reid_hold_s: float = 0.5
     calibration_window: int = 256
     calibration_prior_weight: float = 1.0
     bone_tolerance: float = 0.25

@@ -53,6 +53,7 @@ class Track:
     tick_lengths_m: NDArray[np.float64] | None = None  # bone lengths fused this tick
     last_devices: frozenset[str] = frozenset()  # devices that detected it last
     reid_until_s: float = -np.inf  # re-identification retried until (an ambiguous match)
+    hold_until_s: float = -np.inf  # confirmed but not output until (re-identification pending)
 
     def unseen_for(self, t_s: float) -> float:
         return t_s - self.last_seen_s

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from cometh.eval.scored import ScoredSequence
@@ -62,6 +63,20 @@ class ClearResult:
     num_steps: int
 
 
+def step_assignment(
+    p: NDArray[np.intp], s: NDArray[np.float64], previous: NDArray[np.intp], threshold: float
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """CLEAR's matching in one step: rows (truth) and columns (output) of the Hungarian
+    assignment maximising ``1000 · [p is the truth's match of the previous step] + S``
+    among the pairs with ``S ≥ threshold`` (``previous``: per truth row the output id
+    matched in the previous step, -1 for none)."""
+    eligible = s >= threshold - _EPS
+    score = np.where(eligible, 1000.0 * (p[np.newaxis, :] == previous[:, np.newaxis]) + s, 0.0)
+    r, c = linear_sum_assignment(-score)
+    keep = score[r, c] > 0 + _EPS
+    return r[keep], c[keep]
+
+
 def clear(seq: ScoredSequence, threshold: float = 0.5) -> ClearResult:
     """CLEAR MOT metrics of a sequence (see the module docstring for the definition).
 
@@ -85,13 +100,7 @@ def clear(seq: ScoredSequence, threshold: float = 0.5) -> ClearResult:
         if p.size == 0:
             fn += g.size
             continue
-        eligible = s >= threshold - _EPS
-        score = np.where(
-            eligible, 1000.0 * (p[np.newaxis, :] == prev_step[g][:, np.newaxis]) + s, 0.0
-        )
-        r, c = linear_sum_assignment(-score)
-        keep = score[r, c] > 0 + _EPS
-        r, c = r[keep], c[keep]
+        r, c = step_assignment(p, s, prev_step[g], threshold)
         mg, mp = g[r], p[c]
         before = last_match[mg]
         idsw += int(np.count_nonzero((before >= 0) & (before != mp)))

@@ -31,14 +31,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
 from cometh.errors import EvaluationError
+from cometh.eval.clear import step_assignment
 from cometh.eval.scored import ScoredSequence
 
 __all__ = ["IdTransfer", "IdentityEvents", "StepMatches", "clear_matches", "identity_events"]
 
-_EPS = float(np.finfo(float).eps)
 IntArray = NDArray[np.intp]
 
 
@@ -63,13 +62,8 @@ def clear_matches(seq: ScoredSequence, threshold: float = 0.5) -> Iterator[StepM
     for t, (g, p, s) in enumerate(zip(seq.gt_ids, seq.tracker_ids, seq.similarity, strict=True)):
         if g.size == 0 or p.size == 0:
             continue
-        eligible = s >= threshold - _EPS
-        score = np.where(
-            eligible, 1000.0 * (p[np.newaxis, :] == prev_step[g][:, np.newaxis]) + s, 0.0
-        )
-        r, c = linear_sum_assignment(-score)
-        keep = score[r, c] > 0 + _EPS
-        mg, mp = g[r[keep]], p[c[keep]]
+        r, c = step_assignment(p, s, prev_step[g], threshold)
+        mg, mp = g[r], p[c]
         prev_step[:] = -1
         prev_step[mg] = mp
         yield StepMatches(t, mg, mp)

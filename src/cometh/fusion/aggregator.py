@@ -714,7 +714,10 @@ class Aggregator:
             1.25 * cfg.encounter_m,
         )  # fmt: skip
         for enc in self._identity.due(t, cfg.encounter_settle_s, cfg.encounter_max_s):
-            self._decide(enc, t)
+            # A long encounter (walking side by side, working together) extrapolates
+            # motion too far to tell anything: it is dropped undecided, as are groups.
+            if enc.close_s - enc.start_s < cfg.encounter_max_s and len(enc.members) == 2:
+                self._decide(enc, t)
 
     def _decide(self, enc: Encounter, t: float) -> None:
         """Give each member of a finished encounter the id its evidence fits best."""

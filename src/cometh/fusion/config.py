@@ -119,7 +119,8 @@ class FusionConfig:
             an encounter; it lasts while they stay within 1.25 times this.
         encounter_settle_s: once apart this long, the evidence from before and after the
             encounter decides who is who (a swap made during it is undone);
-        encounter_max_s: an encounter lasting longer is decided anyway.
+        encounter_max_s: an encounter lasting longer is dropped undecided (motion
+            extrapolated that far tells nothing); so is one of more than two bodies.
         encounter_margin: a permutation of the ids replaces keeping them only when its
             cost (:mod:`cometh.fusion.encounters`) is lower by more than this.
         reid_window_s: a confirmed body deleted unseen keeps its signature this long;
@@ -227,8 +228,8 @@ class FusionConfig:
     descriptor_weight: float = 0.1
     encounter_m: float = 0.9
     encounter_settle_s: float = 0.6
-    encounter_max_s: float = 10.0
-    encounter_margin: float = 4.0
+    encounter_max_s: float = 3.0
+    encounter_margin: float = 8.0
     reid_window_s: float = 60.0
     reid_walk_speed_mps: float = 1.8
     reid_coast_s: float = 0.3

@@ -2,7 +2,7 @@
 
 Run: ``.venv/bin/python benchmarks/bench_identity.py [--seconds 30] [--seeds 0 1 2]
 [--kinds encounters absences twins] [--cameras 3 5] [--config JSON] [--fuser-src DIR]
-[--scenes DIR] [--json FILE]``.
+[--scenes DIR] [--json FILE] [--sim-set JSON]``.
 
 Scene kinds (simulated with this checkout's simulator, ``--seconds`` long):
 
@@ -151,8 +151,12 @@ def main() -> None:
     ap.add_argument("--fuser-src", type=Path, default=ROOT / "src")
     ap.add_argument("--scenes", type=Path, help="keep scenes here and reuse existing ones")
     ap.add_argument("--json", type=Path, help="write every per-scene figure to this file")
+    ap.add_argument("--sim-set", default="{}",
+                    help='simulator overrides for every scene as a JSON object, e.g. '
+                         '\'{"device.descriptor_dim": 16}\' (appearance descriptors)')  # fmt: skip
     args = ap.parse_args()
     config = json.loads(args.config)
+    sim_set = json.loads(args.sim_set)
     grid = cells(list(args.kinds or KINDS), args.cameras)
     t0 = time.perf_counter()
     results: dict[Cell, dict[str, list[dict[str, float]]]] = {}
@@ -162,7 +166,8 @@ def main() -> None:
         for k, (c, seed, scene) in enumerate(jobs, 1):
             if not (scene / "groundtruth.jsonl").exists():
                 over = {"people": c.people, "cameras": c.cameras, "seconds": args.seconds}
-                simulate(load_config(None, c.preset, {**over, **dict(c.overrides)}), seed, scene)
+                over = {**over, **dict(c.overrides), **sim_set}
+                simulate(load_config(None, c.preset, over), seed, scene)
             print(f"  scene {k}/{len(jobs)} {scene.name} ({time.perf_counter() - t0:.0f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
         tracks = {scene: Path(tmp) / f"{scene.name}_tracks.jsonl" for _, _, scene in jobs}
@@ -174,7 +179,7 @@ def main() -> None:
             print(f"  scored {k}/{len(jobs)} {scene.name} ({time.perf_counter() - t0:.0f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
     print(
-        f"fuser {args.fuser_src}, config {config}; seeds {args.seeds}, "
+        f"fuser {args.fuser_src}, config {config}, simulator {sim_set}; seeds {args.seeds}, "
         f"{args.seconds:g} s scenes; means over seeds; {time.perf_counter() - t0:.0f} s\n"
     )
     print("| kind | scene | cameras | method | " + " | ".join(COLUMNS) + " |")
@@ -194,7 +199,8 @@ def main() -> None:
         cells_out = [{"kind": c.kind, "variant": c.variant, "cameras": c.cameras,
                       "preset": c.preset, "overrides": dict(c.overrides), "methods": methods}
                      for c, methods in results.items()]  # fmt: skip
-        meta = {"fuser_src": str(args.fuser_src), "config": config, "seeds": args.seeds}
+        meta = {"fuser_src": str(args.fuser_src), "config": config, "seeds": args.seeds,
+                "sim_set": sim_set}  # fmt: skip
         out = {**meta, "seconds": args.seconds, "cells": cells_out}
         args.json.write_text(json.dumps(out, indent=1) + "\n")
 

@@ -18,6 +18,7 @@ from cometh.fusion.kernels import (
     kalman_correct,
     kappa2_cost,
     qp_terms,
+    quantile_cost,
     step_box,
 )
 from cometh.fusion.merge import merge_detections
@@ -59,6 +60,25 @@ def test_kappa2_cost_matches_association_cost(seed: int) -> None:
     both = kappa2_cost(x, pred, full.astype(np.int64))
     ref = np.minimum(association_cost(x, pred), association_cost(x[:, full], pred))
     np.testing.assert_allclose(both, ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("q", [0.35, 0.5, 1.0])
+def test_quantile_cost_matches_association_cost(seed: int, q: float) -> None:
+    pred, _, x = _scene(seed)
+    full = swap_permutations(NAMES)["full"]
+    plain = quantile_cost(x, pred, np.zeros(0, dtype=np.int64), q)
+    ref = association_cost(x, pred, "quantile", q)
+    np.testing.assert_allclose(plain, ref, rtol=0, atol=1e-12)
+    both = quantile_cost(x, pred, full.astype(np.int64), q)
+    swapped = association_cost(x[:, full], pred, "quantile", q)
+    np.testing.assert_allclose(both, np.minimum(ref, swapped), rtol=0, atol=1e-12)
+    if q == 0.5:  # the median, computed here directly for each pair
+        for b in range(pred.shape[0]):
+            for j in range(x.shape[0]):
+                d = np.linalg.norm(pred[b] - x[j], axis=1)
+                d = d[np.isfinite(d)]
+                assert plain[b, j] == pytest.approx(np.median(d) if d.size else np.inf)
 
 
 def _bones() -> BoneSet:

@@ -50,7 +50,7 @@ from cometh.fusion.kernels import (
     correct_states,
     kappa2_cost,
     mean_distances,
-    median_cost,
+    quantile_cost,
 )
 from cometh.fusion.kernels.limits import clip_to_limits
 from cometh.fusion.merge import merge_detections
@@ -339,16 +339,17 @@ class Aggregator:
         assigned: dict[int, list[int]] = {}
         leftovers: list[int] = []
         if self._tracks and obs.devices:
-            # The median (or κ₂) keypoint distance, the minimum with the whole-skeleton
-            # swap (which must not break association): association_cost, compiled.
+            # κ₂ keypoint distance, the minimum with the whole-skeleton swap (which must
+            # not break association): association_cost, compiled. The gate (and the birth
+            # exclusion) test it, as in the paper; with the quantile statistic the
+            # Hungarian ranks the pairs it lets through by that quantile.
             full = swap_permutations(self._names).get("full")
             perm = np.zeros(0, dtype=np.int64) if full is None else full.astype(np.int64)
-            # The gate (and the birth exclusion) test κ₂, as in the paper; with the median
-            # statistic the Hungarian ranks the pairs it lets through by their median.
             near = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
             cost, gate = near, cfg.gate_m
-            if cfg.association_cost == "median":
-                rank = median_cost(obs.keypoints_m, kin.positions_m, perm)
+            if cfg.association_cost == "quantile":
+                rank = quantile_cost(obs.keypoints_m, kin.positions_m, perm,
+                                     cfg.association_quantile)  # fmt: skip
                 cost, gate = np.where(near <= cfg.gate_m, rank, np.inf), np.inf
             # Each device's detections to the bodies (Hungarian, gated): assign() per device.
             devices = {d: i for i, d in enumerate(sorted(set(obs.devices)))}
@@ -763,23 +764,38 @@ class Aggregator:
         """Give a newly confirmed body the id of the one lost or coasting body it matches
         (module :mod:`cometh.fusion.identity`); returns the coasting body it replaces."""
         cfg = self.config
+        # Every confirmed body not seen this tick competes (so that a re-birth of a body
+        # that is still being lost cannot take a gallery id); only one unseen for
+        # reid_coast_s can hand its id over, a match to a more recent one waits.
         coasting = {o.id: o for o in alive if o is not tr and o.status is TrackStatus.CONFIRMED
-                    and o.unseen_for(t) >= cfg.reid_coast_s and len(o.trail.t_s)}  # fmt: skip
+                    and o.unseen_for(t) > 0 and len(o.trail.t_s)}  # fmt: skip
         if not len(self._identity.gallery) and not coasting:
             tr.reid_until_s = -np.inf
             return None
-        g = self._identity.gallery
-        pool = Gallery(g.window_s, g.walk_speed_mps, g.position_slack_m, g.shape_gate,
-                       g.ambiguity_ratio, g.descriptor_gate, g.score_floor)  # fmt: skip
-        for e in g.entries:
-            pool.add(e)
-        for o in coasting.values():
-            pool.add(self._lost_entry(o, t))
-        xy = tr.trail.xy_m[-1] if len(tr.trail.t_s) else self._centroids()[self._tracks.index(tr)]
+        row = self._tracks.index(tr)
+        xy = tr.trail.xy_m[-1] if len(tr.trail.t_s) else (
+            self._centroids()[row] if row < len(self._poses) else np.full(2, np.nan))  # fmt: skip
         if not np.isfinite(xy).all():
             tr.reid_until_s = -np.inf
             return None
         sig = signature_of(tr.calibration, self._signature_names, tr.trail.descriptor)
+        # Shape alone tells similar people apart poorly: without appearance, a lost body
+        # must fit more tightly, and is not given to a body born beside a tracked one
+        # (more likely that one's person, re-born after a confusion, than a return).
+        g = self._identity.gallery
+        shape_gate = g.shape_gate if sig.descriptor is not None else cfg.reid_shape_gate
+        pool = Gallery(g.window_s, g.walk_speed_mps, g.position_slack_m, shape_gate,
+                       g.ambiguity_ratio, g.descriptor_gate, g.score_floor)  # fmt: skip
+        crowded = sig.descriptor is None and any(
+            o is not tr and o.status is TrackStatus.CONFIRMED and o.id not in coasting
+            and len(o.trail.t_s) and np.hypot(*(o.trail.xy_m[-1] - xy)) < cfg.reid_crowd_m
+            for o in alive
+        )  # fmt: skip
+        if not crowded:
+            for e in g.entries:
+                pool.add(e)
+        for o in coasting.values():
+            pool.add(self._lost_entry(o, t))
         found = pool.match(sig, np.array([xy[0], xy[1], 0.0]), t)
         log.debug("body %d at %.3f s: re-identification %s %s", tr.id, t, found.reason,
                   found.candidates)  # fmt: skip
@@ -789,8 +805,18 @@ class Aggregator:
             elif tr.hold_until_s == -np.inf and tr.hits <= cfg.confirm_hits + 1:
                 tr.hold_until_s = t + cfg.reid_hold_s  # not output while it may still be
             return None  # someone who came back
-        tr.reid_until_s = tr.hold_until_s = -np.inf
         old = coasting.get(found.id)
+        if old is not None and old.unseen_for(t) < cfg.reid_coast_s:
+            return None  # it may still be that body's own detections: decide later
+        with np.errstate(all="ignore"):
+            spread = float(np.nanmedian(sig.sd_m / sig.lengths_m)) if np.isfinite(
+                sig.sd_m).any() else np.inf  # fmt: skip
+        others = len(g) > 1 or any(
+            o is not tr and o.status is TrackStatus.CONFIRMED for o in alive
+        )  # someone else it could be
+        if old is None and sig.descriptor is None and others and not spread <= cfg.reid_precision:
+            return None  # its own proportions are too few samples yet: try again later
+        tr.reid_until_s = tr.hold_until_s = -np.inf
         if old is not None:  # the coasting body was this person: it hands over
             calibration = old.calibration
             self.stats.bodies_handed_over += 1
@@ -808,13 +834,30 @@ class Aggregator:
         self._rescale(tr)
         return old
 
+    def _left_view(self, row: int, tr: Track, t: float) -> bool:
+        """Whether a body unseen for ``hide_unseen_s`` is predicted outside every view of
+        a rig whose devices all have intrinsics (it left the covered area: it coasts on,
+        for re-identification, but is not output)."""
+        if tr.unseen_for(t) <= self.config.hide_unseen_s or self.rig is None:
+            return False
+        devices = self.rig.devices
+        if not devices or any(d.intrinsics is None for d in devices):
+            return False
+        if row >= len(self._poses):
+            return False
+        pose = self._poses[row]
+        centre = pose[np.isfinite(pose).all(axis=1)].mean(axis=0)
+        return not any(in_view(d, centre, self.config.range_scale) for d in devices)
+
     def _output(self, t: float) -> Frame:
         cfg = self.config
         out = [
             i
             for i, tr in enumerate(self._tracks)
-            if (tr.status is TrackStatus.CONFIRMED and tr.hold_until_s < t) or cfg.output_tentative
-        ]
+            if (tr.status is TrackStatus.CONFIRMED and tr.hold_until_s < t
+                and not self._left_view(i, tr, t))
+            or cfg.output_tentative
+        ]  # fmt: skip
         if not out:
             return Frame(t, self.out_layout.name, [])
         idx = self._out_idx

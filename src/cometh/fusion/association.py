@@ -4,14 +4,14 @@ the detections no body claimed into new people.
 The paper's cost between a body b and a detection j is the **second smallest** keypoint
 distance between the detection and the body's predicted pose (the smallest may be a
 lucky outlier; paper eq. 1): ``W[b, j] = κ₂({‖X_j[k] − FK(B_b)[k]‖ : k observed in X_j})``.
-The aggregator uses the **median** of those distances by default
-(``FusionConfig.association_cost``): κ₂ rests on two keypoints, and when two people are
-in contact a neighbour's hand or shoulder is often the second-nearest keypoint, so
-detections were given to the wrong body (constructed passes at 0.3–0.4 m, 3 cameras:
-76 id changes in 24 runs with κ₂, none with the median; BENCHMARKS.md "Identities").
-The median is as robust to outlier keypoints (up to half of them).
-Pairs costing more than the gate are never assigned; the Hungarian algorithm (compiled,
-:func:`cometh.fusion.kernels.hungarian`) picks the cheapest assignment of the rest.
+Among the pairs the gate lets through, the aggregator ranks by a **quantile** of those
+distances, by default the 35th percentile (``FusionConfig.association_cost`` and
+``association_quantile``): κ₂ rests on two keypoints, and when two people are in contact
+a neighbour's hand or shoulder is often the second-nearest keypoint, so detections were
+given to the wrong body (constructed passes at 0.3–0.4 m, 3 cameras: 76 id changes in
+24 runs with κ₂, none with the median or the 35th percentile). The median lost a little
+detection on crowded simulator scenes (a partly occluded view's farther half), the 35th
+percentile did not; either tolerates outlier keypoints (up to half, or two thirds).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ __all__ = [
 ]
 
 _BIG = 1e9
-ASSOCIATION_STATISTICS = ("median", "kappa2")
+ASSOCIATION_STATISTICS = ("quantile", "kappa2")
 """The per-pair statistics of keypoint distances :func:`association_cost` offers."""
 
 
@@ -72,10 +72,12 @@ def association_cost(
     detections_m: NDArray[np.floating],
     predicted_m: NDArray[np.floating],
     statistic: str = "kappa2",
+    quantile: float = 0.35,
 ) -> NDArray[np.float64]:
     """Cost matrix (B, D) between predicted poses (B, K, 3) and detections (D, K, 3):
     per pair, ``statistic`` of the keypoint distances, ``"kappa2"`` (the paper's κ₂) or
-    ``"median"``.
+    ``"quantile"`` (their ``quantile``-quantile, linear interpolation between order
+    statistics).
 
     Missing keypoints (NaN) of a detection are ignored; a detection with no finite
     keypoint costs inf.
@@ -96,8 +98,8 @@ def association_cost(
     d = np.where(np.isfinite(dist), dist, np.nan)
     none: NDArray[np.bool_] = np.asarray(~np.isfinite(d).any(axis=-1))
     with np.errstate(all="ignore"):
-        med = np.nanmedian(np.where(none[..., None], 0.0, d), axis=-1)
-    return np.where(none, np.inf, med)
+        q = np.nanquantile(np.where(none[..., None], 0.0, d), quantile, axis=-1)
+    return np.where(none, np.inf, q)
 
 
 def assign(cost: NDArray[np.floating], gate: float) -> Association:

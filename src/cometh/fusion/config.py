@@ -83,8 +83,10 @@ class FusionConfig:
             correction off for all.
     Association (3.2):
         association_cost: the per-pair statistic of the keypoint distances between a
-            detection and a body's predicted pose: ``"median"`` (default) or the paper's
-            ``"kappa2"`` (second smallest; :mod:`cometh.fusion.association`).
+            detection and a body's predicted pose by which the Hungarian ranks the pairs
+            the gate lets through: ``"quantile"`` (default; the ``association_quantile``
+            quantile) or the paper's ``"kappa2"`` (second smallest;
+            :mod:`cometh.fusion.association`).
         gate_m: a detection is assigned to a body only if its κ₂ cost (second-smallest
             keypoint distance to the body's predicted pose) is below this; among the pairs
             it lets through the Hungarian minimises ``association_cost``.
@@ -102,6 +104,9 @@ class FusionConfig:
         coast_timeout_s: a confirmed body unseen this long is deleted (it coasts on the
             Kalman prediction until then).
         output_tentative: whether tentative bodies appear in frames.
+        hide_unseen_s: a confirmed body unseen this long whose prediction lies outside
+            every device's view (rigs whose devices all have intrinsics) is not output:
+            it left the covered area (it coasts on until ``coast_timeout_s``).
         duplicate_merge_m: two bodies whose predicted poses are closer than this (mean
             keypoint distance) are one person; the younger is deleted, unless
         duplicate_apart_s: one device saw the two apart (each got its own detection of one
@@ -127,6 +132,14 @@ class FusionConfig:
         reid_walk_speed_mps: the walking speed of its reachability gate.
         reid_min_tracked_s: only bodies tracked this long (birth to last detection)
             leave a signature: a ghost's would compete with the real person's.
+        reid_shape_gate: without appearance descriptors, the largest shape distance
+            (mean reduced χ², :func:`cometh.fusion.gallery.shape_distance`) of a lost
+            body's match (4 with descriptors);
+        reid_crowd_m: and no lost body's id goes to a new body within this of a tracked,
+            recently seen one (a re-birth of that person is likelier than a return),
+        reid_precision: nor, when anyone else is tracked or lost, before the new body's
+            proportions are known to this relative standard error (median over
+            proportions; it is retried meanwhile).
         reid_coast_s: a confirmed body unseen this long may be handed over to a new body
             that matches it (the new body takes its id, the coasting one is deleted).
         reid_grace_s: a new body whose re-identification was ambiguous, or failed only
@@ -212,7 +225,8 @@ class FusionConfig:
     range_scale: float = 1.6
     min_confidence: float = 0.0
     surface_correction_scale: float = 1.0
-    association_cost: str = "median"
+    association_cost: str = "quantile"
+    association_quantile: float = 0.35
     gate_m: float = 0.6
     new_body_gate_m: float = 0.5
     birth_exclusion_m: float = 0.8
@@ -221,6 +235,7 @@ class FusionConfig:
     tentative_timeout_s: float = 0.3
     coast_timeout_s: float = 1.0
     output_tentative: bool = False
+    hide_unseen_s: float = 0.2
     duplicate_merge_m: float = 0.25
     duplicate_apart_s: float = 1.0
     ambiguity_margin_m: float = 0.1
@@ -234,7 +249,10 @@ class FusionConfig:
     reid_walk_speed_mps: float = 1.8
     reid_coast_s: float = 0.3
     reid_min_tracked_s: float = 2.0
-    reid_grace_s: float = 2.0
+    reid_shape_gate: float = 1.5
+    reid_crowd_m: float = 1.0
+    reid_precision: float = 0.015
+    reid_grace_s: float = 3.0
     reid_hold_s: float = 0.5
     calibration_window: int = 256
     calibration_prior_weight: float = 1.0
@@ -282,9 +300,13 @@ class FusionConfig:
         for f in fields(self):  # 1 and 1.0 alike (JSON): one compiled kernel per signature
             if f.type == "float":
                 object.__setattr__(self, f.name, float(getattr(self, f.name)))
-        if self.association_cost not in ("median", "kappa2"):
-            raise ConfigError("association_cost must be 'median' or 'kappa2', got "
+        if self.association_cost not in ("quantile", "kappa2"):
+            raise ConfigError("association_cost must be 'quantile' or 'kappa2', got "
                               f"{self.association_cost!r}")  # fmt: skip
+        if not 0 < self.association_quantile <= 1:
+            raise ConfigError(
+                f"association_quantile must lie in (0, 1], got {self.association_quantile}"
+            )
         if self.weighting not in ("noise", "identity"):
             raise ConfigError(f"weighting must be 'noise' or 'identity', got {self.weighting!r}")
         if self.qp_solver not in ("active-set", "daqp"):

@@ -30,7 +30,7 @@ from cometh.fusion.kernels.association import (
     hungarian,
     kappa2_cost,
     mean_distances,
-    median_cost,
+    quantile_cost,
 )
 from cometh.fusion.kernels.cleaning import clean_rows, filter_detections, merge_rows
 from cometh.fusion.kernels.ik import ik_progress, information, qp_terms, step_box, step_fit
@@ -48,9 +48,9 @@ __all__ = [
     "kalman_correct",
     "kappa2_cost",
     "mean_distances",
-    "median_cost",
     "merge_rows",
     "qp_terms",
+    "quantile_cost",
     "step_box",
     "step_fit",
 ]

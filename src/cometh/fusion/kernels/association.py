@@ -14,7 +14,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["assign_by_group", "hungarian", "kappa2_cost", "mean_distances", "median_cost"]
+__all__ = ["assign_by_group", "hungarian", "kappa2_cost", "mean_distances", "quantile_cost"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -57,9 +57,9 @@ def kappa2_cost(
 
 
 @numba.njit(cache=True, inline="always")
-def _median(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: int,
-            perm: NDArray[np.int64],
-            buf: NDArray[np.float64]) -> float:  # fmt: skip  # pragma: no cover - compiled
+def _quantile(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: int,
+              perm: NDArray[np.int64], q: float,
+              buf: NDArray[np.float64]) -> float:  # fmt: skip  # pragma: no cover - compiled
     n = 0
     for k in range(det.shape[1]):
         kk = perm[k] if perm.shape[0] > 0 else k
@@ -68,29 +68,33 @@ def _median(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: int,
         dz = pred[b, k, 2] - det[j, kk, 2]
         d = dx * dx + dy * dy + dz * dz
         if d < np.inf:  # not NaN (a missing keypoint) nor inf
-            buf[n] = d
+            buf[n] = np.sqrt(d)
             n += 1
     if n == 0:
         return np.inf
-    return np.sqrt(np.median(buf[:n]))
+    v = np.sort(buf[:n])
+    pos = q * (n - 1)  # linear interpolation between order statistics (numpy's default)
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, n - 1)
+    return v[lo] + (pos - lo) * (v[hi] - v[lo])
 
 
 @numba.njit(cache=True)
-def median_cost(
-    det: NDArray[np.float64], pred: NDArray[np.float64], perm: NDArray[np.int64]
+def quantile_cost(
+    det: NDArray[np.float64], pred: NDArray[np.float64], perm: NDArray[np.int64], q: float
 ) -> NDArray[np.float64]:  # pragma: no cover - compiled
-    """Cost (B, D): the median keypoint distance between predictions (B, K, 3) and
-    detections (D, K, 3) over the keypoints a detection has (inf: none), with ``perm`` as
-    in :func:`kappa2_cost`."""
+    """Cost (B, D): the ``q``-quantile of the keypoint distances between predictions
+    (B, K, 3) and detections (D, K, 3) over the keypoints a detection has (inf: none),
+    with ``perm`` as in :func:`kappa2_cost`."""
     n_b, n_d = pred.shape[0], det.shape[0]
     out = np.empty((n_b, n_d))
     empty = np.empty(0, dtype=np.int64)
     buf = np.empty(det.shape[1])
     for b in range(n_b):
         for j in range(n_d):
-            c = _median(det, j, pred, b, empty, buf)
+            c = _quantile(det, j, pred, b, empty, q, buf)
             if perm.shape[0] > 0:
-                c = min(c, _median(det, j, pred, b, perm, buf))
+                c = min(c, _quantile(det, j, pred, b, perm, q, buf))
             out[b, j] = c
     return out
 

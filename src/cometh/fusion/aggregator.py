@@ -152,6 +152,7 @@ class Aggregator:
         # message), and when: two people in contact are not merged as a duplicate.
         self._apart: dict[frozenset[int], float] = {}
         self._descriptor_dim: int | None = None  # appearance width of the stream
+        self._hip_cols: tuple[NDArray[np.intp], int] | None = None  # pelvis-centre columns
         self._identity = IdentityKeeper(
             Gallery(window_s=cfg.reid_window_s, walk_speed_mps=cfg.reid_walk_speed_mps)
         )
@@ -360,7 +361,7 @@ class Aggregator:
                     leftovers.append(j)
                 else:
                     assigned.setdefault(b, []).append(j)
-            self._seen_apart(body_of, group, t)
+            self._seen_apart(body_of, group, t, kin.positions_m)
             ambiguous = self._ambiguous(cost, body_of)
         else:
             leftovers = list(range(len(obs.devices)))
@@ -412,16 +413,26 @@ class Aggregator:
         near = c.min(axis=0) - own < self.config.ambiguity_margin_m
         return set(bj[used][near].tolist())
 
-    def _seen_apart(self, body_of: list[int], group: NDArray[np.int64], t: float) -> None:
-        """Record the pairs of bodies that one device's message saw apart at ``t``."""
-        per_device: dict[int, list[int]] = {}
-        for j, b in enumerate(body_of):
+    def _seen_apart(
+        self, body_of: list[int], group: NDArray[np.int64], t: float, poses: NDArray[np.float64]
+    ) -> None:
+        """Record the pairs of bodies (predicted ``poses`` (B, N, 3)) within 1.5 m of each
+        other that one device's message saw apart at ``t``."""
+        n_b = poses.shape[0]
+        if n_b < 2:
+            return
+        xy = self._centroids(poses)
+        d2 = ((xy[:, None] - xy[None]) ** 2).sum(axis=-1)
+        near = np.argwhere(np.triu(d2 < 1.5**2, 1)).tolist()
+        if not near:
+            return
+        by_device: dict[int, set[int]] = {}
+        for g, b in zip(group.tolist(), body_of, strict=True):
             if b >= 0:
-                per_device.setdefault(int(group[j]), []).append(self._tracks[b].id)
-        for ids in per_device.values():
-            for a in range(len(ids)):
-                for b in range(a + 1, len(ids)):
-                    self._apart[frozenset((ids[a], ids[b]))] = t
+                by_device.setdefault(g, set()).add(b)
+        for a, b in near:
+            if any(a in s and b in s for s in by_device.values()):
+                self._apart[frozenset((self._tracks[a].id, self._tracks[b].id))] = t
         if len(self._apart) > 4 * len(self._tracks) ** 2 + 16:  # bounded: forget stale pairs
             horizon = t - self.config.duplicate_apart_s
             self._apart = {k: v for k, v in self._apart.items() if v >= horizon}
@@ -685,14 +696,16 @@ class Aggregator:
         self._poses = poses[alive]
 
     # ------------------------------------------------------------------ identities
-    def _centroids(self) -> NDArray[np.float64]:
-        """(B, 2) horizontal pelvis centres of the tracks' poses (mean of the hips, or of
-        every landmark when the layout has no hips)."""
+    def _centroids(self, poses: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """(B, 2) horizontal pelvis centres of ``poses`` (B, N, 3), by default the tracks'
+        poses (mean of the hips, or of every landmark when the layout has no hips)."""
+        poses = self._poses if poses is None else poses
         names = self._names
-        hips = [names.index(n) for n in ("left_hip", "right_hip") if n in names]
-        cols = hips if len(hips) == 2 else list(range(len(names)))
-        with np.errstate(invalid="ignore"):
-            return np.asarray(np.nanmean(self._poses[:, cols, :2], axis=1), dtype=float)
+        if self._hip_cols is None or self._hip_cols[1] != len(names):
+            hips = [names.index(n) for n in ("left_hip", "right_hip") if n in names]
+            cols = hips if len(hips) == 2 else list(range(len(names)))
+            self._hip_cols = (np.array(cols, dtype=np.intp), len(names))
+        return np.asarray(poses[:, self._hip_cols[0], :2].mean(axis=1), dtype=float)
 
     def _identities(self, t: float) -> None:
         """Evidence, encounters and their decisions (:mod:`cometh.fusion.identity`)."""

@@ -39,29 +39,40 @@ _MIN_REL_SD = 0.03  # a proportion's relative spread is never taken below this
 
 @dataclass(frozen=True)
 class Trail:
-    """A body's last samples of identity evidence (arrays are replaced, never changed in
-    place, so a shallow copy of a track is a snapshot): times ``t_s`` (W,), horizontal
-    pelvis positions ``xy_m`` (W, 2), bone lengths ``lengths_m`` (W, P) and the running
-    unit appearance ``descriptor`` (D,) or ``None``."""
+    """A body's last samples of identity evidence: ``samples`` (W, 3 + P), each row the
+    time (s), the horizontal pelvis position (m) and P bone lengths (m, NaN: not
+    measured), oldest first; and the running unit appearance ``descriptor`` (D,) or
+    ``None``. The array is replaced, never changed in place, so a shallow copy of a track
+    is a snapshot."""
 
-    t_s: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
-    xy_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
-    lengths_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    samples: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     descriptor: NDArray[np.float64] | None = None
+
+    @property
+    def t_s(self) -> NDArray[np.float64]:
+        return self.samples[:, 0]
+
+    @property
+    def xy_m(self) -> NDArray[np.float64]:
+        return self.samples[:, 1:3]
+
+    @property
+    def lengths_m(self) -> NDArray[np.float64]:
+        return self.samples[:, 3:]
 
     def append(
         self, t_s: float, xy_m: NDArray[np.float64], lengths_m: NDArray[np.float64], window: int
     ) -> Trail:
         """The trail with one more sample, the oldest beyond ``window`` dropped."""
-        lengths = self.lengths_m
-        if lengths.shape[1] != lengths_m.shape[0]:  # a new layout: earlier lengths differ
-            lengths = np.full((len(self.t_s), lengths_m.shape[0]), np.nan)
-        return Trail(
-            np.append(self.t_s, t_s)[-window:],
-            np.concatenate([self.xy_m, xy_m[None]])[-window:],
-            np.concatenate([lengths, lengths_m[None]])[-window:],
-            self.descriptor,
-        )
+        old = self.samples
+        row = np.empty((1, 3 + lengths_m.shape[0]))
+        row[0, 0], row[0, 1:3], row[0, 3:] = t_s, xy_m, lengths_m
+        if old.shape[1] != row.shape[1]:  # a new layout: earlier lengths are unknown
+            widened = np.full((old.shape[0], row.shape[1]), np.nan)
+            widened[:, :3] = old[:, :3]
+            old = widened
+        keep = old[-(window - 1) :] if window > 1 else old[:0]
+        return Trail(np.concatenate([keep, row]), self.descriptor)
 
     def evidence(self, since_s: float = -np.inf, until_s: float = np.inf) -> Evidence | None:
         return summarise(self.t_s, self.xy_m, self.lengths_m, self.descriptor, since_s, until_s)
@@ -126,13 +137,12 @@ class IdentityKeeper:
             d = np.zeros((n, n))
         close_now: set[int] = set()
         near_now: set[int] = set()
-        for a in range(n):
-            for b in range(a + 1, n):
-                if d[a, b] < release_m:
-                    near_now |= {ids[a], ids[b]}
-                if d[a, b] < encounter_m:
-                    close_now |= {ids[a], ids[b]}
-                    self._join(t_s, ids[a], ids[b], trails)
+        upper = np.triu(np.ones((n, n), dtype=bool), 1)
+        for a, b in np.argwhere(upper & (d < release_m)).tolist():
+            near_now |= {ids[a], ids[b]}
+            if d[a, b] < encounter_m:
+                close_now |= {ids[a], ids[b]}
+                self._join(t_s, ids[a], ids[b], trails)
         alive = set(ids)
         out = []
         for enc in self.encounters:

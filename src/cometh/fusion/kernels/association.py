@@ -72,11 +72,17 @@ def _quantile(det: NDArray[np.float64], j: int, pred: NDArray[np.float64], b: in
             n += 1
     if n == 0:
         return np.inf
-    v = np.sort(buf[:n])
+    for a in range(1, n):  # insertion sort in place: a few dozen values, no allocation
+        x = buf[a]
+        c = a - 1
+        while c >= 0 and buf[c] > x:
+            buf[c + 1] = buf[c]
+            c -= 1
+        buf[c + 1] = x
     pos = q * (n - 1)  # linear interpolation between order statistics (numpy's default)
     lo = int(np.floor(pos))
     hi = min(lo + 1, n - 1)
-    return v[lo] + (pos - lo) * (v[hi] - v[lo])
+    return buf[lo] + (pos - lo) * (buf[hi] - buf[lo])
 
 
 @numba.njit(cache=True)

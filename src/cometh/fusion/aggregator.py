@@ -732,6 +732,9 @@ class Aggregator:
             # motion too far to tell anything: it is dropped undecided, as are groups.
             if enc.close_s - enc.start_s < cfg.encounter_max_s and len(enc.members) == 2:
                 self._decide(enc, t)
+            else:
+                log.debug("encounter of %s (%.2f-%.2f s) left undecided", sorted(enc.members),
+                          enc.start_s, enc.close_s)  # fmt: skip
 
     def _decide(self, enc: Encounter, t: float) -> None:
         """Give each member of a finished encounter the id its evidence fits best."""

@@ -139,7 +139,7 @@ def identity_costs(
     after: list[Evidence],
     sigma_xy_m: float = 0.25,
     sigma_v_mps: float = 0.5,
-    length_floor_m: float = 0.015,
+    length_floor_m: float = 0.03,
     sigma_descriptor: float = 0.05,
     cap: float = 50.0,
 ) -> NDArray[np.float64]:

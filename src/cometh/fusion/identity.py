@@ -109,6 +109,9 @@ class IdentityKeeper:
     encounters: list[Encounter] = field(default_factory=list)
     calibrations: dict[int, BodyCalibrator] = field(default_factory=dict)
     """The calibration of each body in the gallery (it goes with the id it gives back)."""
+    tainted: frozenset[frozenset[int]] = frozenset()
+    """Pairs whose encounter outlasted its limit: no new encounter opens between them
+    (its "before" would be taken while they are still close) until they separate."""
 
     def copy(self) -> IdentityKeeper:
         """A snapshot (the gallery's entries are immutable; the containers are copied)."""
@@ -117,7 +120,7 @@ class IdentityKeeper:
                        g.ambiguity_ratio, g.descriptor_gate, g.score_floor)  # fmt: skip
         for e in g.entries:
             twin.add(e)
-        return IdentityKeeper(twin, list(self.encounters), dict(self.calibrations))
+        return IdentityKeeper(twin, list(self.encounters), dict(self.calibrations), self.tainted)
 
     def track_encounters(
         self,
@@ -138,11 +141,16 @@ class IdentityKeeper:
         close_now: set[int] = set()
         near_now: set[int] = set()
         upper = np.triu(np.ones((n, n), dtype=bool), 1)
+        near_pairs = set()
         for a, b in np.argwhere(upper & (d < release_m)).tolist():
             near_now |= {ids[a], ids[b]}
-            if d[a, b] < encounter_m:
+            pair = frozenset((ids[a], ids[b]))
+            near_pairs.add(pair)
+            if d[a, b] < encounter_m and pair not in self.tainted:
                 close_now |= {ids[a], ids[b]}
                 self._join(t_s, ids[a], ids[b], trails)
+        if self.tainted:  # pairs that separated may open encounters again
+            self.tainted = frozenset(p for p in self.tainted if p in near_pairs)
         alive = set(ids)
         out = []
         for enc in self.encounters:
@@ -177,6 +185,10 @@ class IdentityKeeper:
         ready = [e for e in self.encounters
                  if t_s - e.close_s >= settle_s or t_s - e.start_s >= max_s]  # fmt: skip
         self.encounters = [e for e in self.encounters if e not in ready]
+        for e in ready:
+            if t_s - e.close_s < settle_s:  # cut off while still close
+                m = sorted(e.members)
+                self.tainted = self.tainted | {frozenset((a, b)) for a in m for b in m if a < b}
         return ready
 
     def lose(self, entry: LostTrack, calibration: BodyCalibrator) -> None:

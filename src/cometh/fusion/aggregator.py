@@ -850,28 +850,12 @@ class Aggregator:
         self._rescale(tr)
         return old
 
-    def _left_view(self, row: int, tr: Track, t: float) -> bool:
-        """Whether a body unseen for ``hide_unseen_s`` is predicted outside every view of
-        a rig whose devices all have intrinsics (it left the covered area: it coasts on,
-        for re-identification, but is not output)."""
-        if tr.unseen_for(t) <= self.config.hide_unseen_s or self.rig is None:
-            return False
-        devices = self.rig.devices
-        if not devices or any(d.intrinsics is None for d in devices):
-            return False
-        if row >= len(self._poses):
-            return False
-        pose = self._poses[row]
-        centre = pose[np.isfinite(pose).all(axis=1)].mean(axis=0)
-        return not any(in_view(d, centre, self.config.range_scale) for d in devices)
-
     def _output(self, t: float) -> Frame:
         cfg = self.config
         out = [
             i
             for i, tr in enumerate(self._tracks)
-            if (tr.status is TrackStatus.CONFIRMED and tr.hold_until_s < t
-                and not self._left_view(i, tr, t))
+            if (tr.status is TrackStatus.CONFIRMED and tr.hold_until_s < t)
             or cfg.output_tentative
         ]  # fmt: skip
         if not out:

@@ -104,9 +104,6 @@ class FusionConfig:
         coast_timeout_s: a confirmed body unseen this long is deleted (it coasts on the
             Kalman prediction until then).
         output_tentative: whether tentative bodies appear in frames.
-        hide_unseen_s: a confirmed body unseen this long whose prediction lies outside
-            every device's view (rigs whose devices all have intrinsics) is not output:
-            it left the covered area (it coasts on until ``coast_timeout_s``).
         duplicate_merge_m: two bodies whose predicted poses are closer than this (mean
             keypoint distance) are one person; the younger is deleted, unless
         duplicate_apart_s: one device saw the two apart (each got its own detection of one
@@ -235,7 +232,6 @@ class FusionConfig:
     tentative_timeout_s: float = 0.3
     coast_timeout_s: float = 1.0
     output_tentative: bool = False
-    hide_unseen_s: float = 0.2
     duplicate_merge_m: float = 0.25
     duplicate_apart_s: float = 1.0
     ambiguity_margin_m: float = 0.1

@@ -801,7 +801,7 @@ class Aggregator:
         g = self._identity.gallery
         shape_gate = g.shape_gate if sig.descriptor is not None else cfg.reid_shape_gate
         pool = Gallery(g.window_s, g.walk_speed_mps, g.position_slack_m, shape_gate,
-                       g.ambiguity_ratio, g.descriptor_gate, g.score_floor)  # fmt: skip
+                       g.ambiguity_ratio, cfg.reid_descriptor_gate, g.score_floor)  # fmt: skip
         crowded = sig.descriptor is None and any(
             o is not tr and o.status is TrackStatus.CONFIRMED and o.id not in coasting
             and len(o.trail.t_s) and np.hypot(*(o.trail.xy_m[-1] - xy)) < cfg.reid_crowd_m

@@ -137,6 +137,9 @@ class FusionConfig:
         reid_precision: nor, when anyone else is tracked or lost, before the new body's
             proportions are known to this relative standard error (median over
             proportions; it is retried meanwhile).
+        reid_descriptor_gate: with appearance descriptors, the least cosine similarity
+            of a lost body's match (the simulator's clothing histograms: same person
+            0.89 on average, 5th percentile 0.79; two people 0.33, 95th percentile 0.64).
         reid_coast_s: a confirmed body unseen this long may be handed over to a new body
             that matches it (the new body takes its id, the coasting one is deleted).
         reid_grace_s: a new body whose re-identification was ambiguous, or failed only
@@ -248,6 +251,7 @@ class FusionConfig:
     reid_shape_gate: float = 1.5
     reid_crowd_m: float = 1.0
     reid_precision: float = 0.015
+    reid_descriptor_gate: float = 0.75
     reid_grace_s: float = 3.0
     reid_hold_s: float = 0.5
     calibration_window: int = 256
@@ -318,6 +322,10 @@ class FusionConfig:
             if not isinstance(value, str) or value not in convention_names():
                 raise ConfigError(f"{name} must be one of {', '.join(convention_names())}; "
                                   f"got {value!r}")  # fmt: skip
+        if not -1 <= self.reid_descriptor_gate < 1:
+            raise ConfigError(
+                f"reid_descriptor_gate must lie in [-1, 1), got {self.reid_descriptor_gate}"
+            )
         if not 0 < self.descriptor_weight <= 1:
             raise ConfigError(f"descriptor_weight must lie in (0, 1], got {self.descriptor_weight}")
         if not 0 < self.gamma <= 1:

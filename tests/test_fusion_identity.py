@@ -4,6 +4,7 @@ mathematics, and the aggregator on constructed scenes whose answer is known."""
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linear_sum_assignment
 
+from cometh.eval.compare import fuse_scene
 from cometh.fusion import Aggregator
 from cometh.fusion.encounters import Evidence, decide, identity_costs, summarise
+from cometh.io import read_tracks
+from cometh.sim import load_config, simulate
 from crossing import IdentityScene, Walker, make_scene
 
 
@@ -160,3 +164,23 @@ def test_someone_else_appearing_where_a_lost_person_was_gets_a_new_id() -> None:
     history, agg = _ids_over_time(scene, {})
     assert history[30][0] != history[-1][1]
     assert agg.stats.bodies_reidentified == 0
+
+
+def test_a_body_its_camera_should_see_but_does_not_is_not_output(tmp_path: Path) -> None:
+    # One camera, one person who walks out by the door and comes back: while she is away
+    # her body coasts, but the camera that should see it does not, so it is not shown.
+    over = {"people": 1, "cameras": 1, "seconds": 30.0, "population.reenter_prob": 1.0,
+            "population.offview_prob": 0.0, "population.enter_prob": 0.0,
+            "population.leave_prob": 0.0}  # fmt: skip
+    simulate(load_config(None, "absences", over), 1, tmp_path)
+    tracks = read_tracks(tmp_path / "groundtruth.jsonl")
+    away = {round(f.timestamp, 3) for f in tracks if not f.bodies}
+    assert len(away) > 60, "the scene has no absence"
+
+    def shown_while_away(config: dict[str, object]) -> int:
+        frames, _ = fuse_scene(tmp_path, config)
+        return sum(1 for f in frames if round(f.timestamp, 3) in away and f.bodies)
+
+    hidden, coasting = shown_while_away({}), shown_while_away({"hide_missed_s": 1e9})
+    assert coasting >= 20  # about a coast timeout of frames each time she leaves
+    assert hidden <= coasting // 2

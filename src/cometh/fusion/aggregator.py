@@ -474,6 +474,8 @@ class Aggregator:
             return
         for b, tr in enumerate(self._tracks):
             if tr.status is not TrackStatus.TENTATIVE:
+                if b not in assigned:
+                    self._missed(b, tr, devices, preds)
                 continue
             saw = {obs.devices[j] for j in assigned.get(b, [])}
             tr.seen_by |= saw
@@ -486,6 +488,32 @@ class Aggregator:
                 dev = self.rig.get(dev_id)
                 if dev is not None and in_view(dev, centre, self.config.range_scale):
                     tr.contradictions += 1
+
+    def _missed(self, b: int, tr: Track, devices: set[str], preds: NDArray[np.float64]) -> None:
+        """A confirmed body without a detection: note when a device that sent a message
+        should have seen it (its centre in the view, no other body within 0.4 m of the
+        line of sight in front of it) and did not — the start of its vanishing."""
+        if tr.missed_in_view_s < np.inf:
+            return
+        ok = np.isfinite(preds[b]).all(axis=1)
+        if not ok.any():
+            return
+        centre = preds[b][ok].mean(axis=0)
+        others = np.array([p[f].mean(axis=0) for k, p in enumerate(preds)
+                           if k != b and (f := np.isfinite(p).all(axis=1)).any()])  # fmt: skip
+        for dev_id in devices:
+            dev = self.rig.get(dev_id) if self.rig is not None else None
+            if dev is None or not in_view(dev, centre, self.config.range_scale):
+                continue
+            if len(others):  # an occluder: a body nearer the camera, close to the ray
+                ray = centre - dev.position_m
+                depth = ray @ ray
+                s = np.clip((others - dev.position_m) @ ray / depth, 0.0, 1.0)
+                gap = np.linalg.norm(dev.position_m + s[:, None] * ray - others, axis=1)
+                if np.any((s < 0.95) & (gap < 0.4)):
+                    continue
+            tr.missed_in_view_s = tr.last_seen_s
+            return
 
     def _update_batch(
         self,
@@ -567,6 +595,7 @@ class Aggregator:
             tr = tracks[i]
             tr.hits += 1
             tr.last_seen_s = t
+            tr.missed_in_view_s = np.inf
             tr.tick_lengths_m = None if order[i] in ambiguous else lengths[i]
             tr.last_devices = frozenset(obs.devices[j] for j in assigned[order[i]])
             if obs.descriptor_dim and order[i] not in ambiguous:
@@ -855,7 +884,8 @@ class Aggregator:
         out = [
             i
             for i, tr in enumerate(self._tracks)
-            if (tr.status is TrackStatus.CONFIRMED and tr.hold_until_s < t)
+            if (tr.status is TrackStatus.CONFIRMED and tr.hold_until_s < t
+                and t - tr.missed_in_view_s < cfg.hide_missed_s)
             or cfg.output_tentative
         ]  # fmt: skip
         if not out:

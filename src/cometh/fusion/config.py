@@ -104,6 +104,9 @@ class FusionConfig:
         coast_timeout_s: a confirmed body unseen this long is deleted (it coasts on the
             Kalman prediction until then).
         output_tentative: whether tentative bodies appear in frames.
+        hide_missed_s: a confirmed body that a device which should see it (in its view,
+            nobody in front) has not detected for this long is not output (it has left;
+            it coasts on until ``coast_timeout_s``, for re-identification).
         duplicate_merge_m: two bodies whose predicted poses are closer than this (mean
             keypoint distance) are one person; the younger is deleted, unless
         duplicate_apart_s: one device saw the two apart (each got its own detection of one
@@ -235,6 +238,7 @@ class FusionConfig:
     tentative_timeout_s: float = 0.3
     coast_timeout_s: float = 1.0
     output_tentative: bool = False
+    hide_missed_s: float = 0.5
     duplicate_merge_m: float = 0.25
     duplicate_apart_s: float = 1.0
     ambiguity_margin_m: float = 0.1

@@ -54,6 +54,7 @@ class Track:
     last_devices: frozenset[str] = frozenset()  # devices that detected it last
     reid_until_s: float = -np.inf  # re-identification retried until (an ambiguous match)
     hold_until_s: float = -np.inf  # confirmed but not output until (re-identification pending)
+    missed_in_view_s: float = np.inf  # unseen since, by a device that should have seen it
 
     def unseen_for(self, t_s: float) -> float:
         return t_s - self.last_seen_s

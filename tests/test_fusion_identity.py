@@ -4,6 +4,7 @@ mathematics, and the aggregator on constructed scenes whose answer is known."""
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -138,6 +139,42 @@ def test_close_passes_keep_their_ids(kind: str) -> None:
         history, agg = _ids_over_time(make_scene(walkers, seed=seed, **NOISY), {})  # type: ignore[arg-type]
         assert _changes(history) == 0, (kind, seed)
         assert agg.stats.bodies_created == 2
+
+
+def _mostly_elsewhere(scene: IdentityScene, device: str, shift_m: float) -> IdentityScene:
+    """``scene`` with ``device``'s detections replaced by ones that share only the
+    shoulders with the person: every other keypoint ``shift_m`` away (as for someone
+    behind her, or a detection whose hidden keypoints took an occluder's depth)."""
+    msgs = []
+    for m in scene.messages:
+        if m.device == device:
+            dets = []
+            for d in m.detections:
+                kp = d.keypoints_m.copy()
+                kp[2:, 0] += shift_m
+                dets.append(replace(d, keypoints_m=kp))
+            m = replace(m, detections=dets)
+        msgs.append(m)
+    return replace(scene, messages=msgs)
+
+
+@pytest.mark.parametrize("cost", ["quantile", "kappa2"])
+def test_a_detection_with_only_two_keypoints_on_a_body_is_not_its(cost: str) -> None:
+    # κ₂ (the second-smallest keypoint distance) lets through a detection two of whose
+    # keypoints lie on the body; the quantile statistic is gated too, so it is not used.
+    scene = make_scene([Walker(1.75, (-1.0, 0.0), (0.3, 0.0))], cameras=3, seconds=3.0,
+                       missing=0.0, seed=1)  # fmt: skip
+    scene = _mostly_elsewhere(scene, "cam1", 1.0)
+    # (cam1 misses her all along: she would be hidden after hide_missed_s)
+    history, agg = _ids_over_time(scene, {"association_cost": cost, "hide_missed_s": 10.0})
+    per_device = len(scene.messages) // 3
+    used = agg.stats.detections_used
+    assert agg.stats.bodies_created == 1  # no birth: its two keypoints are on the body
+    assert _changes(history) == 0 and history[-1]
+    if cost == "quantile":
+        assert used <= 2 * per_device, used  # cam0's and cam2's detections only
+    else:
+        assert used > 2.5 * per_device, used  # the paper's gate takes cam1's too
 
 
 def test_a_person_who_leaves_longer_than_the_coast_timeout_returns_with_her_id() -> None:

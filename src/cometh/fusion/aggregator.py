@@ -342,8 +342,10 @@ class Aggregator(IdentitySteps):
         if self._tracks and obs.devices:
             # κ₂ keypoint distance, the minimum with the whole-skeleton swap (which must
             # not break association): association_cost, compiled. The gate (and the birth
-            # exclusion) test it, as in the paper; with the quantile statistic the
-            # Hungarian ranks the pairs it lets through by that quantile.
+            # exclusion) test it, as in the paper; with the quantile statistic the gate
+            # also tests the quantile (a detection with two keypoints near a body but most
+            # far from it, such as a person hidden behind it, is not that body's), and the
+            # Hungarian ranks the pairs let through by the quantile.
             full = swap_permutations(self._names).get("full")
             perm = np.zeros(0, dtype=np.int64) if full is None else full.astype(np.int64)
             near = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
@@ -351,7 +353,7 @@ class Aggregator(IdentitySteps):
             if cfg.association_cost == "quantile":
                 rank = quantile_cost(obs.keypoints_m, kin.positions_m, perm,
                                      cfg.association_quantile)  # fmt: skip
-                cost, gate = np.where(near <= cfg.gate_m, rank, np.inf), np.inf
+                cost = np.where(near <= cfg.gate_m, rank, np.inf)  # gated by both
             # Each device's detections to the bodies (Hungarian, gated): assign() per device.
             devices = {d: i for i, d in enumerate(sorted(set(obs.devices)))}
             group = np.array([devices[d] for d in obs.devices], dtype=np.int64)

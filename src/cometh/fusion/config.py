@@ -88,8 +88,9 @@ class FusionConfig:
             quantile) or the paper's ``"kappa2"`` (second smallest;
             :mod:`cometh.fusion.association`).
         gate_m: a detection is assigned to a body only if its κ₂ cost (second-smallest
-            keypoint distance to the body's predicted pose) is below this; among the pairs
-            it lets through the Hungarian minimises ``association_cost``.
+            keypoint distance to the body's predicted pose) and, with the ``"quantile"``
+            statistic, that quantile are below this; among the pairs it lets through the
+            Hungarian minimises ``association_cost``.
         new_body_gate_m: unassigned detections of different devices closer than this
             (same cost) are one new person.
         birth_exclusion_m: an unassigned detection whose association cost to an existing

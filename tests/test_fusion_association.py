@@ -8,7 +8,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cometh.fusion.association import assign, association_cost, group_detections, kappa2
+from cometh.fusion.association import (
+    assign,
+    association_cost,
+    close_gates,
+    group_detections,
+    kappa2,
+)
 
 
 def test_kappa2_is_the_second_smallest() -> None:
@@ -65,6 +71,30 @@ def test_gating_forbids_far_pairs() -> None:
     assert (
         res.pairs == [(0, 0)] and res.unassigned_bodies == [1] and res.unassigned_detections == [1]
     )
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(1, 6), st.integers(0, 10_000), st.floats(0.0, 2.0))
+def test_close_gates_against_a_loop(n: int, seed: int, ratio: float) -> None:
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-2, 2, size=(n, 2))
+    xy[rng.random(n) < 0.2] = np.nan  # unknown centres are nobody's neighbour
+    g = close_gates(xy, 0.6, ratio, 0.3)
+    for b in range(n):
+        others = [np.linalg.norm(xy[a] - xy[b]) for a in range(n) if a != b]
+        finite = [d for d in others if np.isfinite(d)]
+        want = 0.6
+        if ratio > 0 and finite:
+            want = min(max(ratio * min(finite), 0.3), 0.6)
+        assert g[b] == np.float64(want) or abs(g[b] - want) < 1e-12, (b, g[b], want)
+
+
+def test_close_gates_tighten_only_near_someone() -> None:
+    xy = np.array([[0.0, 0.0], [0.5, 0.0], [3.0, 0.0]])
+    g = close_gates(xy, 0.6, 0.7, 0.3)
+    assert np.allclose(g, [0.35, 0.35, 0.6])
+    assert np.allclose(close_gates(xy, 0.6, 0.0, 0.3), 0.6)  # ratio 0: off
+    assert np.allclose(close_gates(xy[:1], 0.6, 0.7, 0.3), 0.6)  # nobody else
 
 
 def test_group_detections_one_person_seen_by_three_devices() -> None:

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from cometh.errors import ConfigError
 from cometh.fusion.appearance import blend
+from cometh.fusion.association import close_gates
 from cometh.fusion.births import births
 from cometh.fusion.config import FusionConfig, coerce_config
 from cometh.fusion.gallery import Gallery
@@ -344,8 +345,9 @@ class Aggregator(IdentitySteps):
             # not break association): association_cost, compiled. The gate (and the birth
             # exclusion) test it, as in the paper; with the quantile statistic the gate
             # also tests the quantile (a detection with two keypoints near a body but most
-            # far from it, such as a person hidden behind it, is not that body's), and the
-            # Hungarian ranks the pairs let through by the quantile.
+            # far from it, such as a person hidden behind it, is not that body's), more
+            # tightly near another body (close_gates), and the Hungarian ranks the pairs
+            # let through by the quantile.
             full = swap_permutations(self._names).get("full")
             perm = np.zeros(0, dtype=np.int64) if full is None else full.astype(np.int64)
             near = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
@@ -353,7 +355,9 @@ class Aggregator(IdentitySteps):
             if cfg.association_cost == "quantile":
                 rank = quantile_cost(obs.keypoints_m, kin.positions_m, perm,
                                      cfg.association_quantile)  # fmt: skip
-                cost = np.where(near <= cfg.gate_m, rank, np.inf)  # gated by both
+                gates = close_gates(self._centroids(kin.positions_m), cfg.gate_m,
+                                    cfg.close_gate_ratio, cfg.close_gate_floor_m)  # fmt: skip
+                cost = np.where((near <= cfg.gate_m) & (rank <= gates[:, None]), rank, np.inf)
             # Each device's detections to the bodies (Hungarian, gated): assign() per device.
             devices = {d: i for i, d in enumerate(sorted(set(obs.devices)))}
             group = np.array([devices[d] for d in obs.devices], dtype=np.int64)

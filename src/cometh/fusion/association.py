@@ -30,6 +30,7 @@ __all__ = [
     "Groups",
     "assign",
     "association_cost",
+    "close_gates",
     "group_detections",
     "group_detections_swapped",
     "kappa2",
@@ -100,6 +101,30 @@ def association_cost(
     with np.errstate(all="ignore"):
         q = np.nanquantile(np.where(none[..., None], 0.0, d), quantile, axis=-1)
     return np.where(none, np.inf, q)
+
+
+def close_gates(
+    centres_xy_m: NDArray[np.floating], gate_m: float, ratio: float, floor_m: float
+) -> NDArray[np.float64]:
+    """(B,) per-body gates that tighten near other bodies: for body b with horizontal
+    centre ``c_b`` (B, 2; m, NaN: unknown) and nearest other body at ``d_b = min_{a≠b}
+    ‖c_a − c_b‖``, ``g_b = clip(ratio · d_b, floor_m, gate_m)`` (``gate_m`` alone when
+    ``ratio`` is 0, or for a body with no known neighbour).
+
+    A detection of b lies nearer b than the half-way point to its neighbour, up to noise;
+    one farther than ``ratio · d_b`` (ratio a little over ½) more likely belongs to the
+    neighbour or to someone hidden behind them, and taking it would pull b onto them.
+    """
+    c = np.asarray(centres_xy_m, dtype=float)
+    n = c.shape[0]
+    out = np.full(n, float(gate_m))
+    if ratio <= 0 or n < 2:
+        return out
+    d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
+    d[np.arange(n), np.arange(n)] = np.inf
+    nearest = np.min(np.where(np.isfinite(d), d, np.inf), axis=1)
+    tight = np.clip(ratio * nearest, floor_m, gate_m)
+    return np.where(np.isfinite(nearest), tight, out)
 
 
 def assign(cost: NDArray[np.floating], gate: float) -> Association:

@@ -91,6 +91,11 @@ class FusionConfig:
             keypoint distance to the body's predicted pose) and, with the ``"quantile"``
             statistic, that quantile are below this; among the pairs it lets through the
             Hungarian minimises ``association_cost``.
+        close_gate_ratio, close_gate_floor_m: with the ``"quantile"`` statistic, the gate
+            of a body whose nearest other body (pelvis centres, horizontal) is ``d`` away
+            is ``clip(close_gate_ratio · d, close_gate_floor_m, gate_m)`` on the quantile:
+            it tightens when two bodies are close (:func:`cometh.fusion.association.
+            close_gates`); ratio 0 turns it off.
         new_body_gate_m: unassigned detections of different devices closer than this
             (same cost) are one new person.
         birth_exclusion_m: an unassigned detection whose association cost to an existing
@@ -232,6 +237,8 @@ class FusionConfig:
     association_cost: str = "quantile"
     association_quantile: float = 0.35
     gate_m: float = 0.6
+    close_gate_ratio: float = 0.7
+    close_gate_floor_m: float = 0.3
     new_body_gate_m: float = 0.5
     birth_exclusion_m: float = 0.8
     confirm_hits: int = 3
@@ -294,7 +301,7 @@ class FusionConfig:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v == v:
                 raise ConfigError(f"config field {name!r} must be a number, got {v!r}")
             zero_ok = ("min_confidence", "min_keypoints", "ik_prior", "calibration_prior_weight",
-                       "surface_correction_scale")  # fmt: skip
+                       "surface_correction_scale", "close_gate_ratio")  # fmt: skip
             if v < 0 or (v == 0 and name not in zero_ok):
                 raise ConfigError(f"config field {name!r} must be positive, got {v!r}")
         for f in fields(self):

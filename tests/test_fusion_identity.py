@@ -177,6 +177,40 @@ def test_a_detection_with_only_two_keypoints_on_a_body_is_not_its(cost: str) -> 
         assert used > 2.5 * per_device, used  # the paper's gate takes cam1's too
 
 
+def test_the_close_gate_keeps_a_detection_pulled_onto_a_neighbour_away() -> None:
+    # She walks 0.5 m behind him. After 1 s one camera reports her 0.45 m forward, on
+    # him (as when the part of her it sees took his depth). With the close gate (0.7 *
+    # 0.5 m = 0.35 m) that detection is not hers; without it, it pulls her forward.
+    walkers = [Walker(1.75, (-1.5, 0.0), (0.4, 0.0)), Walker(1.72, (-1.0, 0.0), (0.4, 0.0))]
+    scene = make_scene(walkers, cameras=3, seconds=3.0, missing=0.0, seed=2)
+    forward_m = np.array([0.45, 0.0, 0.0])
+    msgs = []
+    for m in scene.messages:
+        if m.device == "cam1" and m.timestamp > 1.0:
+            her_x = walkers[0].xy(m.timestamp)[0]
+            dets = [replace(d, keypoints_m=d.keypoints_m + forward_m)
+                    if abs(np.nanmean(d.keypoints_m[:, 0]) - her_x) < 0.2 else d
+                    for d in m.detections]  # fmt: skip
+            m = replace(m, detections=dets)
+        msgs.append(m)
+    order = sorted(msgs, key=lambda m: m.timestamp)
+    errors = {}
+    for ratio in (0.0, 0.7):
+        agg = Aggregator(scene.rig, {"close_gate_ratio": ratio, "hide_missed_s": 10.0})
+        k, err = 0, []
+        for t, truth in zip(scene.ticks, scene.truth, strict=True):
+            while k < len(order) and order[k].timestamp <= t + 1e-9:
+                agg.add(order[k])
+                k += 1
+            frame = agg.step(t + 0.035)
+            if t > 1.2 and len(frame.bodies) == 2:  # hers: the body behind
+                x = min(float(b.keypoints_m[6:8, 0].mean()) for b in frame.bodies)
+                err.append(abs(x - truth[0][6:8, 0].mean()))
+        assert agg.stats.bodies_created == 2 and len(err) > 40, ratio
+        errors[ratio] = float(np.mean(err))
+    assert errors[0.7] < 0.05 < errors[0.0], errors
+
+
 def test_a_person_who_leaves_longer_than_the_coast_timeout_returns_with_her_id() -> None:
     walkers = [
         Walker(1.80, (-1.0, -0.5), (0.1, 0.0), away=((2.5, 5.5),)),  # 3 s away

@@ -345,9 +345,9 @@ class Aggregator(IdentitySteps):
             # not break association): association_cost, compiled. The gate (and the birth
             # exclusion) test it, as in the paper; with the quantile statistic the gate
             # also tests the quantile (a detection with two keypoints near a body but most
-            # far from it, such as a person hidden behind it, is not that body's), more
-            # tightly near another body (close_gates), and the Hungarian ranks the pairs
-            # let through by the quantile.
+            # far from it, such as a person hidden behind it, is not that body's), if set
+            # more tightly near another body (close_gates), and the Hungarian ranks the
+            # pairs let through by the quantile.
             full = swap_permutations(self._names).get("full")
             perm = np.zeros(0, dtype=np.int64) if full is None else full.astype(np.int64)
             near = kappa2_cost(obs.keypoints_m, kin.positions_m, perm)
@@ -355,13 +355,16 @@ class Aggregator(IdentitySteps):
             if cfg.association_cost == "quantile":
                 rank = quantile_cost(obs.keypoints_m, kin.positions_m, perm,
                                      cfg.association_quantile)  # fmt: skip
+                cost = np.where(near <= cfg.gate_m, rank, np.inf)  # gate_m on both
+            pick = cost
+            if cfg.association_cost == "quantile" and cfg.close_gate_ratio > 0:
                 gates = close_gates(self._centroids(kin.positions_m), cfg.gate_m,
                                     cfg.close_gate_ratio, cfg.close_gate_floor_m)  # fmt: skip
-                cost = np.where((near <= cfg.gate_m) & (rank <= gates[:, None]), rank, np.inf)
+                pick = np.where(cost <= gates[:, None], cost, np.inf)
             # Each device's detections to the bodies (Hungarian, gated): assign() per device.
             devices = {d: i for i, d in enumerate(sorted(set(obs.devices)))}
             group = np.array([devices[d] for d in obs.devices], dtype=np.int64)
-            body_of = assign_by_group(cost, group, len(devices), gate).tolist()
+            body_of = assign_by_group(pick, group, len(devices), gate).tolist()
             for j, b in enumerate(body_of):
                 if b < 0:
                     leftovers.append(j)

@@ -12,6 +12,8 @@ given to the wrong body (constructed passes at 0.3–0.4 m, 3 cameras: 76 id cha
 24 runs with κ₂, none with the median or the 35th percentile). The median lost a little
 detection on crowded simulator scenes (a partly occluded view's farther half), the 35th
 percentile did not; either tolerates outlier keypoints (up to half, or two thirds).
+The aggregator gates the quantile too, optionally more tightly for a body close to
+another (:func:`close_gates`).
 """
 
 from __future__ import annotations

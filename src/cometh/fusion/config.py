@@ -95,7 +95,9 @@ class FusionConfig:
             of a body whose nearest other body (pelvis centres, horizontal) is ``d`` away
             is ``clip(close_gate_ratio · d, close_gate_floor_m, gate_m)`` on the quantile:
             it tightens when two bodies are close (:func:`cometh.fusion.association.
-            close_gates`); ratio 0 turns it off.
+            close_gates`); ratio 0, the default, turns it off. At 0.7 it cut wrong
+            transfers by a fifth on the identity benchmark but gave more new ids and a
+            little less HOTA (BENCHMARKS.md, "Identities").
         new_body_gate_m: unassigned detections of different devices closer than this
             (same cost) are one new person.
         birth_exclusion_m: an unassigned detection whose association cost to an existing
@@ -237,7 +239,7 @@ class FusionConfig:
     association_cost: str = "quantile"
     association_quantile: float = 0.35
     gate_m: float = 0.6
-    close_gate_ratio: float = 0.7
+    close_gate_ratio: float = 0.0
     close_gate_floor_m: float = 0.3
     new_body_gate_m: float = 0.5
     birth_exclusion_m: float = 0.8

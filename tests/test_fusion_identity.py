@@ -4,6 +4,7 @@ mathematics, and the aggregator on constructed scenes whose answer is known."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,14 +12,28 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from cometh.eval.compare import fuse_scene
 from cometh.fusion import Aggregator
 from cometh.fusion.encounters import Evidence, decide, identity_costs, summarise
-from cometh.io import read_tracks
+from cometh.io import Frame, read_tracks
 from cometh.sim import load_config, simulate
 from crossing import IdentityScene, Walker, make_scene
+
+
+def _replay(
+    agg: Aggregator, scene: IdentityScene
+) -> Iterator[tuple[float, dict[int, NDArray[np.float64]], Frame]]:
+    """Feed ``scene``'s messages to ``agg`` tick by tick: (tick time, truth, frame)."""
+    msgs = sorted(scene.messages, key=lambda m: m.timestamp)
+    k = 0
+    for t, truth in zip(scene.ticks, scene.truth, strict=True):
+        while k < len(msgs) and msgs[k].timestamp <= t + 1e-9:
+            agg.add(msgs[k])
+            k += 1
+        yield t, truth, agg.step(t + 0.035)
 
 
 def _ids_over_time(
@@ -27,13 +42,8 @@ def _ids_over_time(
     """Run the aggregator over ``scene``; per tick, truth person -> output id (matched by
     mean keypoint distance under 0.3 m)."""
     agg = Aggregator(scene.rig, config)
-    msgs = sorted(scene.messages, key=lambda m: m.timestamp)
-    k, out = 0, []
-    for t, truth in zip(scene.ticks, scene.truth, strict=True):
-        while k < len(msgs) and msgs[k].timestamp <= t + 1e-9:
-            agg.add(msgs[k])
-            k += 1
-        frame = agg.step(t + 0.035)
+    out = []
+    for _, truth, frame in _replay(agg, scene):
         ids: dict[int, int] = {}
         if frame.bodies and truth:
             people = list(truth.items())
@@ -193,16 +203,12 @@ def test_the_close_gate_keeps_a_detection_pulled_onto_a_neighbour_away() -> None
                     for d in m.detections]  # fmt: skip
             m = replace(m, detections=dets)
         msgs.append(m)
-    order = sorted(msgs, key=lambda m: m.timestamp)
+    scene = replace(scene, messages=msgs)
     errors = {}
     for ratio in (0.0, 0.7):
         agg = Aggregator(scene.rig, {"close_gate_ratio": ratio, "hide_missed_s": 10.0})
-        k, err = 0, []
-        for t, truth in zip(scene.ticks, scene.truth, strict=True):
-            while k < len(order) and order[k].timestamp <= t + 1e-9:
-                agg.add(order[k])
-                k += 1
-            frame = agg.step(t + 0.035)
+        err = []
+        for t, truth, frame in _replay(agg, scene):
             if t > 1.2 and len(frame.bodies) == 2:  # hers: the body behind
                 x = min(float(b.keypoints_m[6:8, 0].mean()) for b in frame.bodies)
                 err.append(abs(x - truth[0][6:8, 0].mean()))

@@ -37,7 +37,6 @@ from numpy.typing import NDArray
 from cometh.errors import ConfigError
 from cometh.fusion.appearance import blend
 from cometh.fusion.association import close_gates
-from cometh.fusion.births import births
 from cometh.fusion.config import FusionConfig, coerce_config
 from cometh.fusion.gallery import Gallery
 from cometh.fusion.geometry import in_view
@@ -50,13 +49,14 @@ from cometh.fusion.kernels import (
     ca_predict,
     correct_states,
     kappa2_cost,
-    mean_distances,
     quantile_cost,
 )
 from cometh.fusion.kernels.limits import clip_to_limits
+from cometh.fusion.life_cycle import LifeCycleSteps
 from cometh.fusion.merge import merge_detections
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.preprocess import Observations, preprocess_messages
+from cometh.fusion.snapshot import TickSnapshot
 from cometh.fusion.swap import swap_permutations
 from cometh.fusion.track import BodyStates, Track, TrackStatus
 from cometh.fusion.warmup import warm_up
@@ -119,7 +119,7 @@ class AggregatorStats(IntakeStats):
     bodies_handed_over: int = 0
 
 
-class Aggregator(IdentitySteps):
+class Aggregator(IdentitySteps, LifeCycleSteps):
     """Fuse device messages into tracked bodies.
 
     Args:
@@ -301,7 +301,7 @@ class Aggregator(IdentitySteps):
         if ready is None:
             return self._last_frame
         t = float(t)
-        snapshot = _Snapshot.take(self)
+        snapshot = TickSnapshot.take(self)
         try:
             self._last_frame = self._tick(t, ready)
         except Exception as exc:
@@ -584,91 +584,6 @@ class Aggregator(IdentitySteps):
         tr.bone_lengths_m = self._bone_lengths(tr.body)
         self._states.placed_m[self._tracks.index(tr)] = tr.body.placements_m
 
-    # ------------------------------------------------------------ births, deaths
-    def _create_tracks(self, obs: Observations, leftovers: list[int], t: float) -> None:
-        """Register the bodies the leftover detections start (:func:`births`)."""
-        born = births(obs, leftovers, self._template, self._lset, self._layout_int, self.config)
-        self.stats.failed_fits += born.failed
-        for new in born.bodies:
-            observed = np.where(new.seen, t, -np.inf)
-            self._states.append(new.q, new.kalman.x, new.kalman.P, observed, new.body.placements_m)
-            tr = Track(
-                id=self._next_id, body=new.body, calibration=new.calibration, t_s=t,
-                born_s=t, last_seen_s=t, bone_lengths_m=self._bone_lengths(new.body),
-            )  # fmt: skip
-            if self.config.confirm_hits <= 1:
-                tr.status = TrackStatus.CONFIRMED
-            self._next_id += 1
-            self._tracks.append(tr)
-            self.stats.bodies_created += 1
-            log.debug("body %d born at %.3f from %d detection(s)", tr.id, t, new.detections)
-
-    def _life_cycle(self, t: float) -> None:
-        cfg = self.config
-        tracks = self._tracks
-        keep = []
-        confirmed_now = []
-        for i, tr in enumerate(tracks):
-            if (
-                tr.status is TrackStatus.TENTATIVE
-                and tr.hits >= cfg.confirm_hits
-                and (len(tr.seen_by) >= 2 or tr.contradictions <= cfg.ghost_ratio * tr.support)
-            ):
-                tr.status = TrackStatus.CONFIRMED
-                tr.reid_until_s = t + cfg.reid_grace_s
-                confirmed_now.append(i)
-            timeout = (
-                cfg.coast_timeout_s
-                if tr.status is TrackStatus.CONFIRMED
-                else cfg.tentative_timeout_s
-            )
-            if tr.unseen_for(t) > timeout:
-                self.stats.bodies_deleted += 1
-                log.debug("body %d deleted at %.3f (unseen %.2f s)", tr.id, t, tr.unseen_for(t))
-                if tr.status is TrackStatus.CONFIRMED and (
-                    tr.last_seen_s - tr.born_s >= cfg.reid_min_tracked_s
-                ):  # a short-lived body (a ghost, a stray view) leaves no signature
-                    self._identity.lose(self._lost_entry(tr, t), tr.calibration)
-                continue
-            keep.append(i)
-        self._identity.expire(t)
-        retry = [i for i in keep if tracks[i].reid_until_s >= t and i not in confirmed_now
-                 and (tracks[i].hold_until_s >= t or (tracks[i].hits + tracks[i].id) % 5 == 0)
-                 ]  # fmt: skip
-        for i in confirmed_now + retry:
-            if i in keep:
-                gone = self._reidentify(tracks[i], [tracks[k] for k in keep], t)
-                if gone is not None:
-                    keep.remove(tracks.index(gone))
-        # Two bodies on one person: keep the elder (confirmed first, then older).
-        keep.sort(key=lambda i: (tracks[i].status is not TrackStatus.CONFIRMED,
-                                 tracks[i].born_s, tracks[i].id))  # fmt: skip
-        st = self._states
-        poses = fk_batch(
-            [tracks[i].body for i in keep], st.q[keep], self._lset, placements_m=st.placed_m[keep]
-        ).positions_m
-        # Mean keypoint distance between every two bodies, then the elder-first sweep;
-        # bodies a device saw apart lately are two people however close.
-        close = (mean_distances(poses) < cfg.duplicate_merge_m).tolist()
-        recent = t - cfg.duplicate_apart_s
-        ids = [tracks[i].id for i in keep]
-        alive: list[int] = []
-        for a in range(len(keep)):
-            if any(
-                close[b][a] and self._apart.get(frozenset((ids[a], ids[b])), -np.inf) < recent
-                for b in alive
-            ):
-                self.stats.bodies_deleted += 1
-                log.debug("body %d merged into an elder duplicate", tracks[keep[a]].id)
-            else:
-                alive.append(a)
-        alive.sort(key=lambda a: tracks[keep[a]].id)
-        rows = [keep[a] for a in alive]
-        if rows != list(range(len(tracks))):
-            self._tracks = [tracks[i] for i in rows]
-            st.take(rows)
-        self._poses = poses[alive]
-
     def _output(self, t: float) -> Frame:
         cfg = self.config
         out = [
@@ -698,49 +613,3 @@ class Aggregator(IdentitySteps):
             for k, i in enumerate(out)
         ]
         return Frame(t, self.out_layout.name, bodies)
-
-
-@dataclass
-class _Snapshot:
-    """What a tick may change, taken before it, to put back if it fails."""
-
-    states: BodyStates
-    tracks: list[Track]
-    copies: list[dict[str, Any]]
-    geometry: list[tuple[float, dict[str, float], dict[str, float]]]
-    next_id: int
-    poses: NDArray[np.float64]
-    apart: dict[frozenset[int], float]
-    identity: IdentityKeeper
-
-    @classmethod
-    def take(cls, agg: Aggregator) -> _Snapshot:
-        st = agg._states
-        states = BodyStates(
-            st.q.copy(), st.kf_x.copy(), st.kf_P.copy(), st.active.copy(),
-            st.observed_s.copy(), st.placed_m.copy(), st.rejected.copy(),
-        )  # fmt: skip
-        copies = []
-        for tr in agg._tracks:  # the fields: cheaper than copy.copy
-            c = tr.__dict__.copy()
-            c["seen_by"] = set(tr.seen_by)
-            copies.append(c)
-        geometry = [
-            (tr.body.height_m, tr.body.segment_scales, tr.body.proportions) for tr in agg._tracks
-        ]
-        return cls(states, list(agg._tracks), copies, geometry, agg._next_id, agg._poses,
-                   dict(agg._apart), agg._identity.copy())  # fmt: skip
-
-    def restore(self, agg: Aggregator) -> None:
-        agg._states = self.states
-        for tr, c, (h, scales, props) in zip(self.tracks, self.copies, self.geometry,
-                                             strict=True):  # fmt: skip
-            tr.__dict__.update(c)
-            body = tr.body
-            if body.height_m != h or body.segment_scales != scales or body.proportions != props:
-                body.set_geometry(h, scales, {**{k: 1.0 for k in body.proportions}, **props})
-        agg._tracks = self.tracks
-        agg._next_id = self.next_id
-        agg._poses = self.poses
-        agg._apart = self.apart
-        agg._identity = self.identity

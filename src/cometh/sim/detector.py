@@ -310,7 +310,7 @@ def render_device(
     det["s"].append(np.zeros(ghosts.frame.size, dtype=np.uint8))
     det["e"].append(np.where(np.isnan(ghosts.keypoints_m[..., 0]), _MISS, _GHOST).astype(np.uint8))
     frame = np.concatenate(det["f"]).astype(np.intp)
-    kps = np.concatenate(det["x"]).reshape(-1, K, 3)
+    kps = np.concatenate(det["x"]).reshape(-1, K, 3).astype(float, copy=False)
     # Order within a frame: left to right in the image (as estimators list people).
     u_img = camera.project(kps).uv[..., 0]
     ok = np.isfinite(u_img)
@@ -324,8 +324,8 @@ def render_device(
         frame[order],
         person[order],
         kps[order],
-        np.concatenate(det["c"]).reshape(-1, K)[order],
-        np.concatenate(det["s"])[order],
+        np.concatenate(det["c"]).reshape(-1, K).astype(float, copy=False)[order],
+        np.concatenate(det["s"]).astype(np.uint8, copy=False)[order],
         np.concatenate(det["e"]).reshape(-1, K).astype(np.uint8)[order],
         in_view_all,
         desc[order],

@@ -216,3 +216,26 @@ def test_a_swapped_view_joins_its_person() -> None:
     assert groups.swapped == {3, 4}
     plain = group_detections_swapped(sk, dev, 0.1)  # without the swap: four "people"
     assert len(plain.members) == 4 and not plain.swapped
+
+
+def test_a_body_learns_its_own_depth_below_the_skin() -> None:
+    """A person whose keypoints are read 1.6 times the table depths in front of their
+    joints: with four views each body learns that scale and its hips come closer to the
+    truth than with the table alone; with one view there is nothing to learn from."""
+    table = {n: r * 1.70 for n, r in load_definition().surface_radius.items()}
+    deep = {n: 1.6 * r for n, r in table.items()}
+    on = rig(1.0)
+    msgs, ticks, truth, _ = stream(on, 8.0, surface_m=deep, seed=3)
+    fixed = Aggregator(rig=on, config={"warm_up": False, "surface_prior_sd": 0.0})
+    learnt = Aggregator(rig=on, config={"warm_up": False})
+    e_fixed = hip_error(run(fixed, msgs, ticks), truth, skip=120).mean()
+    e_learnt = hip_error(run(learnt, msgs, ticks), truth, skip=120).mean()
+    (tr,) = learnt.tracks
+    assert tr.surface is not None and tr.surface.scale == pytest.approx(1.6, abs=0.15)
+    assert e_learnt < 0.8 * e_fixed, (e_learnt, e_fixed)
+    one = rig(1.0, cameras=1)
+    msgs1, ticks1, _, _ = stream(one, 3.0, surface_m=deep, seed=3)
+    alone = Aggregator(rig=one, config={"warm_up": False})
+    run(alone, msgs1, ticks1)
+    (tr1,) = alone.tracks
+    assert tr1.surface is not None and tr1.surface.scale == 1.0

@@ -52,6 +52,7 @@ from cometh.fusion.kernels import (
     quantile_cost,
 )
 from cometh.fusion.kernels.limits import clip_to_limits
+from cometh.fusion.kernels.surface import surface_shift, surface_sums
 from cometh.fusion.life_cycle import LifeCycleSteps
 from cometh.fusion.merge import merge_detections
 from cometh.fusion.outliers import BoneSet
@@ -75,6 +76,9 @@ _REF_DT = 1.0 / 30.0
 # Upright enough for trunk and shoulder-width calibration samples: the spine's flexion and
 # bending sums and each scapula's elevation (rad; 17, 9 and 9 deg).
 _UPRIGHT_FLEXION_RAD, _UPRIGHT_BENDING_RAD, _UPRIGHT_SCAPULA_RAD = 0.3, 0.15, 0.15
+# A keypoint whose detections spread farther than this from their mean says nothing about
+# the body's depth below the skin that tick (fusion.surface).
+_SURFACE_REACH_M = 0.25
 
 
 @dataclass
@@ -153,6 +157,7 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         # message), and when: two people in contact are not merged as a duplicate.
         self._apart: dict[frozenset[int], float] = {}
         self._descriptor_dim: int | None = None  # appearance width of the stream
+        self._device_geometry: dict[str, tuple[NDArray[np.float64], float]] = {}
         self._hip_cols: tuple[NDArray[np.intp], int] | None = None  # pelvis-centre columns
         self._identity = IdentityKeeper(
             Gallery(window_s=cfg.reid_window_s, walk_speed_mps=cfg.reid_walk_speed_mps)
@@ -244,6 +249,8 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
                 self._states.add_keypoints(len(new))
                 for tr in self._tracks:  # and so do the calibrations and bone lengths
                     tr.calibration = tr.calibration.with_layout(self._layout_int)
+                    if tr.surface is not None:
+                        tr.surface = tr.surface.grown(len(self._names))
                     tr.bone_lengths_m = self._bone_lengths(tr.body)
 
     def _bone_lengths(self, body: BodyModel) -> NDArray[np.float64]:
@@ -481,8 +488,22 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         confirmed = np.array([tr.status is TrackStatus.CONFIRMED for tr in tracks])
         lengths = np.array([tr.bone_lengths_m for tr in tracks]).reshape(len(tracks), -1)
         run = self._states.rejected[order]  # ticks each keypoint was detected but gated
+        geometry = [self._geometry(obs.devices[j]) for j in rows]
+        centres = np.array([c for c, _ in geometry]).reshape(len(rows), 3)
+        keypoints = obs.keypoints_m[rows]
+        # Each body's own depth below the skin (fusion.surface): the preprocessing moved
+        # the keypoints of surface-reading devices by the table depths (scale 1).
+        applied = None
+        scale = np.array([a for _, a in geometry])
+        if cfg.surface_prior_sd > 0 and scale.any() and self._radius_m.any():
+            applied = np.array([tr.surface.scales if tr.surface is not None
+                                else np.ones(len(self._names)) for tr in tracks])  # fmt: skip
+            shifted = np.empty_like(keypoints)
+            surface_shift(keypoints, centres, scale, self._radius_m, applied, owner,
+                          np.empty_like(keypoints), shifted)  # fmt: skip
+            keypoints = shifted
         merged = merge_detections(
-            obs.keypoints_m[rows], obs.weights[rows], owner, pred, confirmed, lengths,
+            keypoints, obs.weights[rows], owner, pred, confirmed, lengths,
             self._names, self._bones, cfg, run < cfg.keypoint_gate_patience,
         )  # fmt: skip
         detected = np.zeros(run.shape, dtype=bool)
@@ -555,8 +576,31 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         keep = [i for i, tr in enumerate(tracks) if tr.hits % 3 == 1 and order[i] not in ambiguous]
         if not keep:  # calibration samples every third fit: evenly over the stream
             return []
-        centres = np.array([self._centre(obs.devices[j]) for j in rows])
+        if applied is not None:  # the depth statistics of all kept bodies at once
+            mine = np.isin(owner, keep)
+            seen_m = merged.cleaned_m[mine]  # swaps undone: their rays anew
+            row_of = np.searchsorted(keep, owner[mine])
+            g, unit = np.empty_like(seen_m), np.ones((len(keep), len(self._names)))
+            surface_shift(seen_m, centres[mine], scale[mine], self._radius_m, unit, row_of, g,
+                          np.empty_like(seen_m))  # fmt: skip
+            num, den = np.empty_like(unit), np.empty_like(unit)
+            surface_sums(seen_m, g, applied[keep], row_of, _SURFACE_REACH_M, num, den)
+            for k, i in enumerate(keep):
+                surface = tracks[i].surface
+                if surface is not None and den[k].any():
+                    surface.add(num[k], den[k])
         return [(tracks[i], merged.gated_m[owner == i], centres[owner == i]) for i in keep]
+
+    def _geometry(self, device: str) -> tuple[NDArray[np.float64], float]:
+        """The camera centre of ``device`` (m; NaN: unknown) and its surface-correction
+        scale (0: none), from the rig (fixed for the aggregator's life)."""
+        got = self._device_geometry.get(device)
+        if got is None:
+            dev = self.rig.get(device) if self.rig is not None else None
+            scale = 0.0 if dev is None else float(dev.surface_correction)
+            scale *= self.config.surface_correction_scale
+            got = self._device_geometry[device] = (self._centre(device), scale)
+        return got
 
     def _centre(self, device: str) -> NDArray[np.float64]:
         """The camera centre of ``device`` (m), NaN when the rig does not give it."""

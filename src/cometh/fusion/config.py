@@ -81,6 +81,11 @@ class FusionConfig:
             the rig (its keypoints are pushed away from the camera by the body model's
             joint depths below the skin, :mod:`cometh.fusion.preprocess`); 0 turns the
             correction off for all.
+        surface_prior_sd: the spread of people's scale of those depths: each body learns
+            its own from the disagreement of the views that see it
+            (:mod:`cometh.fusion.surface`); 0: the table depths as they are.
+        surface_keypoint_sd: the spread of a keypoint's scale around its body's.
+        surface_noise_m: per-axis keypoint noise assumed by that estimate.
     Association (3.2):
         association_cost: the per-pair statistic of the keypoint distances between a
             detection and a body's predicted pose by which the Hungarian ranks the pairs
@@ -236,6 +241,9 @@ class FusionConfig:
     range_scale: float = 1.6
     min_confidence: float = 0.0
     surface_correction_scale: float = 1.0
+    surface_prior_sd: float = 0.3
+    surface_keypoint_sd: float = 0.15
+    surface_noise_m: float = 0.04
     association_cost: str = "quantile"
     association_quantile: float = 0.35
     gate_m: float = 0.6
@@ -303,7 +311,8 @@ class FusionConfig:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v == v:
                 raise ConfigError(f"config field {name!r} must be a number, got {v!r}")
             zero_ok = ("min_confidence", "min_keypoints", "ik_prior", "calibration_prior_weight",
-                       "surface_correction_scale", "close_gate_ratio")  # fmt: skip
+                       "surface_correction_scale", "close_gate_ratio", "surface_prior_sd",
+                       "surface_keypoint_sd")  # fmt: skip
             if v < 0 or (v == 0 and name not in zero_ok):
                 raise ConfigError(f"config field {name!r} must be positive, got {v!r}")
         for f in fields(self):

@@ -175,9 +175,11 @@ class IdentitySteps:
             return
         ids = [tr.id for tr in members]
         calibrations = [tr.calibration for tr in members]
+        surfaces = [tr.surface for tr in members]
         for i, j in enumerate(choice.assignment):  # id of row i to the track of column j
             tr = members[j]
             tr.id, tr.calibration, tr.scale_version = ids[i], calibrations[i], ()
+            tr.surface = surfaces[i]
             self._rescale(tr)
         self.stats.ids_exchanged += 1
         log.info("ids %s re-assigned to %s at %.3f s after their encounter (cost %.1f -> %.1f)",

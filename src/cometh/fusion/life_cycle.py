@@ -22,6 +22,7 @@ from cometh.fusion.gallery import LostTrack
 from cometh.fusion.identity import IdentityKeeper
 from cometh.fusion.kernels import mean_distances
 from cometh.fusion.preprocess import Observations
+from cometh.fusion.surface import SurfaceDepth
 from cometh.fusion.track import BodyStates, Track, TrackStatus
 from cometh.layouts import Layout
 from cometh.model import BodyModel, LandmarkSet
@@ -50,6 +51,7 @@ class LifeCycleSteps:
     _layout_int: Layout
     _identity: IdentityKeeper
     _apart: dict[frozenset[int], float]
+    _names: tuple[str, ...]
 
     _bone_lengths: Callable[[BodyModel], NDArray[np.float64]]
     _lost_entry: Callable[[Track, float], LostTrack]  # identity steps
@@ -57,7 +59,8 @@ class LifeCycleSteps:
 
     def _create_tracks(self, obs: Observations, leftovers: list[int], t: float) -> None:
         """Register the bodies the leftover detections start (:func:`births`)."""
-        born = births(obs, leftovers, self._template, self._lset, self._layout_int, self.config)
+        cfg = self.config
+        born = births(obs, leftovers, self._template, self._lset, self._layout_int, cfg)
         self.stats.failed_fits += born.failed
         for new in born.bodies:
             observed = np.where(new.seen, t, -np.inf)
@@ -65,6 +68,8 @@ class LifeCycleSteps:
             tr = Track(
                 id=self._next_id, body=new.body, calibration=new.calibration, t_s=t,
                 born_s=t, last_seen_s=t, bone_lengths_m=self._bone_lengths(new.body),
+                surface=SurfaceDepth(len(self._names), cfg.surface_prior_sd,
+                                     cfg.surface_keypoint_sd, cfg.surface_noise_m),
             )  # fmt: skip
             if self.config.confirm_hits <= 1:
                 tr.status = TrackStatus.CONFIRMED

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cometh.fusion.identity import Trail
+from cometh.fusion.surface import SurfaceDepth
 from cometh.model import BodyModel
 from cometh.model.calibration import BodyCalibrator
 
@@ -55,6 +56,7 @@ class Track:
     reid_until_s: float = -np.inf  # re-identification retried until (an ambiguous match)
     hold_until_s: float = -np.inf  # confirmed but not output until (re-identification pending)
     missed_in_view_s: float = np.inf  # unseen since, by a device that should have seen it
+    surface: SurfaceDepth | None = None  # its depth below the skin (fusion.surface)
 
     def unseen_for(self, t_s: float) -> float:
         return t_s - self.last_seen_s

@@ -21,6 +21,11 @@ ZERO = np.zeros(8, dtype=np.intp)  # the owner of every detection: one person
 UP = np.array([0.0, 0.0, 1.0])
 
 
+def ones(p: np.ndarray) -> np.ndarray:
+    """Equal weights for the detections ``p`` (D, N, 3)."""
+    return np.ones(p.shape[:2])
+
+
 def one(stats: SurfaceStatistics) -> tuple[np.ndarray, np.ndarray]:
     """The numerator and denominator of the only person."""
     assert stats.numerator_m2.shape[0] == 1
@@ -52,7 +57,7 @@ def views(
 @given(st.integers(0, 10_000), st.integers(2, 5), st.integers(1, 6))
 def test_statistics_are_the_joint_least_squares_solution(seed: int, d: int, ticks: int) -> None:
     """Σ numerator / Σ denominator is the s of min over (x_1..x_T, s) of
-    Σ_t Σ_d ‖o_td + s g_td − x_t‖², solved here as one stacked linear system."""
+    Σ_t Σ_d w_td ‖o_td + s g_td − x_t‖², solved here as one stacked linear system."""
     rng = np.random.default_rng(seed)
     radius = np.array([0.06])
     num = den = 0.0
@@ -61,7 +66,8 @@ def test_statistics_are_the_joint_least_squares_solution(seed: int, d: int, tick
         centres = cameras(d, rng)
         x = rng.uniform(-1, 1, (1, 3)) + UP
         p, g = views(x, centres, radius, np.array([1.7]), 0.03, rng)
-        stats = surface_statistics(p, g, np.ones((1, 1)), ZERO[:d], reach_m=10.0)
+        w = rng.uniform(0.2, 2.0, (d, 1))
+        stats = surface_statistics(p, g, w, np.ones((1, 1)), ZERO[:d], reach_m=10.0)
         num += stats.numerator_m2[0, 0]
         den += stats.denominator_m2[0, 0]
         raw = p[:, 0] - g[:, 0]
@@ -69,8 +75,8 @@ def test_statistics_are_the_joint_least_squares_solution(seed: int, d: int, tick
             a = np.zeros((3, 3 * ticks + 1))
             a[:, 3 * t : 3 * t + 3] = np.eye(3)
             a[:, -1] = -g[k, 0]
-            rows.append(a)
-            rhs.append(raw[k])
+            rows.append(np.sqrt(w[k, 0]) * a)  # weighted least squares
+            rhs.append(np.sqrt(w[k, 0]) * raw[k])
     sol = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
     assert num / den == pytest.approx(sol[-1], rel=1e-8, abs=1e-9)
 
@@ -85,7 +91,7 @@ def test_a_person_scale_is_recovered_from_noisy_views() -> None:
     for _ in range(600):
         x = rng.uniform(-0.5, 0.5, (n, 3)) + UP
         p, g = views(x, cameras(4, rng), radius, s_true, 0.03, rng)
-        est.add(*one(surface_statistics(p, g, np.ones((1, n)), ZERO[:4], reach_m=0.25)))
+        est.add(*one(surface_statistics(p, g, ones(p), np.ones((1, n)), ZERO[:4], reach_m=0.25)))
     assert est.scale == pytest.approx(1.6 * 9 / 12 + 1.1 * 3 / 12, abs=0.1)
     np.testing.assert_allclose(est.scales[3:], 1.6, atol=0.15)
     np.testing.assert_allclose(est.scales[:3], 1.1, atol=0.2)
@@ -106,9 +112,10 @@ def test_several_people_at_once_are_each_on_their_own() -> None:
         parts.append((p, g))
         owners.append(np.full(d, b, dtype=np.intp))
         applied.append(a)
-        alone.append(one(surface_statistics(p, g, a[None], ZERO[:d], reach_m=0.25)))
+        alone.append(one(surface_statistics(p, g, ones(p), a[None], ZERO[:d], reach_m=0.25)))
     both = surface_statistics(
         np.concatenate([p for p, _ in parts]), np.concatenate([g for _, g in parts]),
+        np.ones((sum(p.shape[0] for p, _ in parts), 6)),
         np.array(applied), np.concatenate(owners), reach_m=0.25,
     )  # fmt: skip
     for b, (num, den) in enumerate(alone):
@@ -122,8 +129,10 @@ def test_statistics_account_for_the_scale_already_applied() -> None:
     radius = np.full(5, 0.05)
     x = rng.uniform(-0.5, 0.5, (5, 3)) + UP
     p, g = views(x, cameras(3, rng), radius, np.full(5, 1.4), 0.0, rng)
-    once = one(surface_statistics(p, g, np.ones((1, 5)), ZERO[:3], reach_m=1.0))
-    moved = one(surface_statistics(p + 0.3 * g, g, np.full((1, 5), 1.3), ZERO[:3], reach_m=1.0))
+    once = one(surface_statistics(p, g, ones(p), np.ones((1, 5)), ZERO[:3], reach_m=1.0))
+    moved = one(
+        surface_statistics(p + 0.3 * g, g, ones(p), np.full((1, 5), 1.3), ZERO[:3], reach_m=1.0)
+    )
     np.testing.assert_allclose(once[0] / once[1], 1.4, atol=1e-9)
     np.testing.assert_allclose(moved[0], once[0], atol=1e-12)
 
@@ -134,9 +143,11 @@ def test_one_viewpoint_teaches_nothing() -> None:
     centre = cameras(1, rng)
     x = rng.uniform(-0.5, 0.5, (6, 3)) + UP
     p, g = views(x, np.repeat(centre, 3, axis=0), radius, np.full(6, 2.0), 0.0, rng)
-    stats = one(surface_statistics(p, g, np.ones((1, 6)), ZERO[:3], reach_m=1.0))
+    stats = one(surface_statistics(p, g, ones(p), np.ones((1, 6)), ZERO[:3], reach_m=1.0))
     np.testing.assert_allclose(stats[1], 0.0, atol=1e-20)
-    single = one(surface_statistics(p[:1], g[:1], np.ones((1, 6)), ZERO[:1], reach_m=1.0))
+    single = one(
+        surface_statistics(p[:1], g[:1], ones(p[:1]), np.ones((1, 6)), ZERO[:1], reach_m=1.0)
+    )
     assert not single[1].any() and not single[0].any()
     est = SurfaceDepth(6)
     est.add(*single)
@@ -151,7 +162,7 @@ def test_a_keypoint_with_a_far_detection_gives_no_sample() -> None:
     p, g = views(x, cameras(3, rng), radius, np.full(4, 1.5), 0.01, rng)
     p[1, 2] += [0.6, 0.0, 0.0]  # keypoint 2 of one detection on the wall behind
     p[0, 3] = np.nan  # keypoint 3 seen by two cameras only: still a sample
-    num, den = one(surface_statistics(p, g, np.ones((1, 4)), ZERO[:3], reach_m=0.25))
+    num, den = one(surface_statistics(p, g, ones(p), np.ones((1, 4)), ZERO[:3], reach_m=0.25))
     assert den[2] == 0 and num[2] == 0
     assert (den[[0, 1, 3]] > 0).all()
 
@@ -161,7 +172,7 @@ def test_zero_prior_spread_turns_learning_off_and_growing_keeps_evidence() -> No
     radius = np.full(3, 0.05)
     x = rng.uniform(-0.5, 0.5, (3, 3)) + UP
     p, g = views(x, cameras(4, rng), radius, np.full(3, 2.0), 0.0, rng)
-    stats = one(surface_statistics(p, g, np.ones((1, 3)), ZERO[:4], reach_m=1.0))
+    stats = one(surface_statistics(p, g, ones(p), np.ones((1, 3)), ZERO[:4], reach_m=1.0))
     off = SurfaceDepth(3, prior_sd=0.0)
     off.add(*stats)
     assert off.scale == 1.0 and (off.scales == 1.0).all()
@@ -200,7 +211,8 @@ def test_the_compiled_kernels_compute_what_the_numpy_functions_do(
                                atol=1e-15)  # fmt: skip
     reach = float(rng.uniform(0.3, 2.0))
     num, den = np.empty_like(applied), np.empty_like(applied)
-    surface_sums(shifted, vectors, applied, owner, reach, num, den)
-    ref = surface_statistics(shifted, vectors, applied, owner, reach)
+    w = np.where(rng.random((r, n)) < 0.1, 0.0, rng.uniform(0.1, 3.0, (r, n)))
+    surface_sums(shifted, vectors, w, applied, owner, reach, num, den)
+    ref = surface_statistics(shifted, vectors, w, applied, owner, reach)
     np.testing.assert_allclose(num, ref.numerator_m2, atol=1e-12)
     np.testing.assert_allclose(den, ref.denominator_m2, atol=1e-12)

@@ -584,7 +584,8 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
             surface_shift(seen_m, centres[mine], scale[mine], self._radius_m, unit, row_of, g,
                           np.empty_like(seen_m))  # fmt: skip
             num, den = np.empty_like(unit), np.empty_like(unit)
-            surface_sums(seen_m, g, applied[keep], row_of, _SURFACE_REACH_M, num, den)
+            w = obs.weights[rows][mine] * cfg.surface_noise_m**2  # 1 / σ_d² in units of 1 / σ²
+            surface_sums(seen_m, g, w, applied[keep], row_of, _SURFACE_REACH_M, num, den)
             for k, i in enumerate(keep):
                 surface = tracks[i].surface
                 if surface is not None and den[k].any():

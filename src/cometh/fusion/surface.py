@@ -10,15 +10,17 @@ device's estimator; the table is a population value. This module learns, per per
 scale ``s`` of the table depths, overall and per keypoint.
 
 **Model.** Write ``g_d = a_d r_k û_d`` (m) for the correction of detection d at unit
-scale. A keypoint k seen in one tick by D ≥ 2 devices gives ``x = o_d + s g_d + ε_d``;
-least squares over the joint ``x`` and ``s`` gives ``x = ō + s ḡ`` (means over d) and
+scale. A keypoint k seen in one tick by D ≥ 2 devices gives ``x = o_d + s g_d + ε_d``
+with ``ε_d`` of per-axis variance ``σ² / w_d``; weighted least squares over the joint
+``x`` and ``s`` gives ``x = ō + s ḡ`` (means weighted by ``w_d``) and
 
-    s = −Σ_d (o_d − ō)·(g_d − ḡ) / Σ_d ‖g_d − ḡ‖²,
+    s = −Σ_d w_d (o_d − ō)·(g_d − ḡ) / Σ_d w_d ‖g_d − ḡ‖²,
 
 so :func:`surface_statistics` returns per keypoint the numerator and the denominator,
 which add up over ticks (sufficient statistics: constant memory over the whole stream).
-The denominator over σ² is the information about s for per-axis noise σ
-(``surface_noise_m``). Seen from one viewpoint, ``g_d − ḡ = 0``: a joint's depth and its
+The denominator over σ² is the information about s (``surface_noise_m`` is σ; the
+aggregator's ``w_d`` is the keypoint's fusion weight, confidence over its depth-noise
+variance, times σ²). Seen from one viewpoint, ``g_d − ḡ = 0``: a joint's depth and its
 height along one ray cannot be told apart, and nothing is learnt.
 
 **Estimate** (:class:`SurfaceDepth`). With a normal prior ``N(1, σ_s²)`` on the person's
@@ -88,7 +90,7 @@ class SurfaceStatistics:
 
 
 def surface_statistics(
-    keypoints_m: FloatArray, vectors_m: FloatArray, applied: FloatArray,
+    keypoints_m: FloatArray, vectors_m: FloatArray, weights: FloatArray, applied: FloatArray,
     owner: NDArray[np.intp], reach_m: float,
 ) -> SurfaceStatistics:  # fmt: skip
     """The statistics of one tick's detections of B people, all at once.
@@ -97,6 +99,8 @@ def surface_statistics(
         keypoints_m: (R, N, 3) the detections, corrected: ``p = o + applied g`` (NaN: not
             seen or gated).
         vectors_m: (R, N, 3) their ``g`` (:func:`surface_vectors`; 0: no correction).
+        weights: (R, N) relative weights ``w_d`` (≥ 0; 0: not used), ``1 / σ_d²`` in units
+            of ``1 / σ²``.
         applied: (B, N) each person's scale of ``g`` already in ``keypoints_m``.
         owner: (R,) the person 0..B−1 of each detection, non-decreasing, each person
             with at least one detection.
@@ -111,17 +115,20 @@ def surface_statistics(
         return SurfaceStatistics(empty, empty.copy())
     starts = np.flatnonzero(np.r_[True, own[1:] != own[:-1]])
     raw = p - np.asarray(applied, float)[own][..., None] * g
-    ok = np.isfinite(raw).all(axis=-1) & (np.abs(g).sum(axis=-1) > 0)
+    w = np.asarray(weights, dtype=float)
+    ok = np.isfinite(raw).all(axis=-1) & (np.abs(g).sum(axis=-1) > 0) & (w > 0)
+    w = np.where(ok, w, 0.0)
     okf = ok[..., None]
     n = np.add.reduceat(ok.astype(np.int64), starts, axis=0)
-    count = np.maximum(n, 1)[..., None]
-    raw0, g0 = np.where(okf, raw, 0.0), np.where(okf, g, 0.0)
-    do = np.where(okf, raw0 - (np.add.reduceat(raw0, starts, axis=0) / count)[own], 0.0)
-    dg = np.where(okf, g0 - (np.add.reduceat(g0, starts, axis=0) / count)[own], 0.0)
+    total = np.add.reduceat(w, starts, axis=0)
+    total = np.where(total > 0, total, 1.0)[..., None]
+    wraw, wg = np.where(okf, raw, 0.0) * w[..., None], np.where(okf, g, 0.0) * w[..., None]
+    do = np.where(okf, raw - (np.add.reduceat(wraw, starts, axis=0) / total)[own], 0.0)
+    dg = np.where(okf, g - (np.add.reduceat(wg, starts, axis=0) / total)[own], 0.0)
     far = np.logical_or.reduceat(np.linalg.norm(do, axis=-1) > reach_m, starts, axis=0)
     use = (n >= 2) & ~far
-    num = -np.add.reduceat(np.einsum("rnc,rnc->rn", do, dg), starts, axis=0)
-    den = np.add.reduceat(np.einsum("rnc,rnc->rn", dg, dg), starts, axis=0)
+    num = -np.add.reduceat(w * np.einsum("rnc,rnc->rn", do, dg), starts, axis=0)
+    den = np.add.reduceat(w * np.einsum("rnc,rnc->rn", dg, dg), starts, axis=0)
     return SurfaceStatistics(np.where(use, num, 0.0), np.where(use, den, 0.0))
 
 

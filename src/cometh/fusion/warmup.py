@@ -64,4 +64,4 @@ def warm_up(config: FusionConfig, template: BodyModel | None = None) -> None:
     kp, ones = np.ones((2, n, 3)), np.ones((1, n))
     owner, out = np.zeros(2, dtype=np.int64), np.empty((2, n, 3))
     surface_shift(kp, np.zeros((2, 3)), np.ones(2), np.full(n, 0.05), ones, owner, out, out.copy())
-    surface_sums(kp, out, ones, owner, 0.25, np.empty((1, n)), np.empty((1, n)))
+    surface_sums(kp, out, np.ones((2, n)), ones, owner, 0.25, np.empty((1, n)), np.empty((1, n)))

@@ -49,17 +49,20 @@ def surface_shift(
 def surface_sums(
     keypoints_m: NDArray[np.float64],  # (R, N, 3) corrected detections (NaN: not seen)
     vectors_m: NDArray[np.float64],  # (R, N, 3) their g (0: no correction)
+    weights: NDArray[np.float64],  # (R, N) relative weights (>= 0)
     applied: NDArray[np.float64],  # (B, N) the scale of g in keypoints_m
     owner: NDArray[np.int64],  # (R,) body 0..B-1 of each detection
     reach_m: float,
     numerator_m2: NDArray[np.float64],  # out (B, N)
     denominator_m2: NDArray[np.float64],  # out (B, N)
 ) -> None:
-    """Per body and keypoint ``−Σ (o − ō)·(g − ḡ)`` and ``Σ ‖g − ḡ‖²`` over its
-    detections, 0 with fewer than two or one farther than ``reach_m`` from the mean."""
+    """Per body and keypoint ``−Σ w (o − ō)·(g − ḡ)`` and ``Σ w ‖g − ḡ‖²`` over its
+    detections (weighted means), 0 with fewer than two or one farther than ``reach_m``
+    from the mean."""
     n_r, n_k = keypoints_m.shape[0], keypoints_m.shape[1]
     n_b = numerator_m2.shape[0]
     count = np.zeros((n_b, n_k))
+    total = np.zeros((n_b, n_k))
     mean_o = np.zeros((n_b, n_k, 3))
     mean_g = np.zeros((n_b, n_k, 3))
     raw = np.empty((n_r, n_k, 3))
@@ -79,18 +82,20 @@ def surface_sums(
                 raw[r, k, c] = v
                 if not np.isfinite(v):
                     finite = False
-            if finite:
+            w = weights[r, k]
+            if finite and w > 0.0:
                 ok[r, k] = True
                 count[b, k] += 1.0
+                total[b, k] += w
                 for c in range(3):
-                    mean_o[b, k, c] += raw[r, k, c]
-                    mean_g[b, k, c] += vectors_m[r, k, c]
+                    mean_o[b, k, c] += w * raw[r, k, c]
+                    mean_g[b, k, c] += w * vectors_m[r, k, c]
     for b in range(n_b):
         for k in range(n_k):
-            if count[b, k] > 0.0:
+            if total[b, k] > 0.0:
                 for c in range(3):
-                    mean_o[b, k, c] /= count[b, k]
-                    mean_g[b, k, c] /= count[b, k]
+                    mean_o[b, k, c] /= total[b, k]
+                    mean_g[b, k, c] /= total[b, k]
     far = np.zeros((n_b, n_k), dtype=np.bool_)
     num = np.zeros((n_b, n_k))
     den = np.zeros((n_b, n_k))
@@ -100,12 +105,13 @@ def surface_sums(
             if not ok[r, k]:
                 continue
             spread = 0.0
+            w = weights[r, k]
             for c in range(3):
                 do = raw[r, k, c] - mean_o[b, k, c]
                 dg = vectors_m[r, k, c] - mean_g[b, k, c]
                 spread += do * do
-                num[b, k] -= do * dg
-                den[b, k] += dg * dg
+                num[b, k] -= w * do * dg
+                den[b, k] += w * dg * dg
             if spread > reach_m * reach_m:
                 far[b, k] = True
     for b in range(n_b):

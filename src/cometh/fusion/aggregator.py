@@ -158,6 +158,7 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         self._apart: dict[frozenset[int], float] = {}
         self._descriptor_dim: int | None = None  # appearance width of the stream
         self._device_geometry: dict[str, tuple[NDArray[np.float64], float]] = {}
+        self._site_scales = np.ones(0)  # the tick's pre-association depth scales
         self._hip_cols: tuple[NDArray[np.intp], int] | None = None  # pelvis-centre columns
         self._identity = IdentityKeeper(
             Gallery(window_s=cfg.reid_window_s, walk_speed_mps=cfg.reid_walk_speed_mps)
@@ -327,7 +328,10 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         n_int = len(self._names)
         devs = [self.rig.get(m.device) if self.rig is not None else None for m in ready]
         maps = [self._maps[(m.layout, self._convention_of(m.device))] for m in ready]
-        obs = preprocess_messages(ready, devs, cfg, maps, n_int, self._radius_m,
+        # The site's learnt depths (the median over confirmed bodies, fusion.surface) before
+        # association, so that detections meet the bodies' predictions at the same depth.
+        self._site_scales = self._learnt_site_scales()
+        obs = preprocess_messages(ready, devs, cfg, maps, n_int, self._radius_m * self._site_scales,
                                   self._descriptor_dim)  # fmt: skip
         if self._descriptor_dim is None and obs.descriptor_dim:
             self._descriptor_dim = obs.descriptor_dim  # the stream's width: the first seen
@@ -492,15 +496,16 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         centres = np.array([c for c, _ in geometry]).reshape(len(rows), 3)
         keypoints = obs.keypoints_m[rows]
         # Each body's own depth below the skin (fusion.surface): the preprocessing moved
-        # the keypoints of surface-reading devices by the table depths (scale 1).
+        # the keypoints of surface-reading devices by the site's learnt depths.
         applied = None
         scale = np.array([a for _, a in geometry])
         if cfg.surface_prior_sd > 0 and scale.any() and self._radius_m.any():
             applied = np.array([tr.surface.scales if tr.surface is not None
-                                else np.ones(len(self._names)) for tr in tracks])  # fmt: skip
+                                else self._site_scales for tr in tracks])  # fmt: skip
             shifted = np.empty_like(keypoints)
-            surface_shift(keypoints, centres, scale, self._radius_m, applied, owner,
-                          np.empty_like(keypoints), shifted)  # fmt: skip
+            surface_shift(keypoints, centres, scale, self._radius_m,
+                          applied - self._site_scales + 1.0, owner, np.empty_like(keypoints),
+                          shifted)  # fmt: skip
             keypoints = shifted
         merged = merge_detections(
             keypoints, obs.weights[rows], owner, pred, confirmed, lengths,
@@ -591,6 +596,16 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
                 if surface is not None and den[k].any():
                     surface.add(num[k], den[k])
         return [(tracks[i], merged.gated_m[owner == i], centres[owner == i]) for i in keep]
+
+    def _learnt_site_scales(self) -> NDArray[np.float64]:
+        """(N,) the median over confirmed bodies of their learnt depth scales (1: none)."""
+        n = len(self._names)
+        if not self.config.surface_prior_sd > 0:
+            return np.ones(n)
+        learnt = [tr.surface.scales for tr in self._tracks
+                  if tr.surface is not None and tr.status is TrackStatus.CONFIRMED
+                  and tr.surface.denominator_m2.any()]  # fmt: skip
+        return np.median(np.array(learnt), axis=0) if learnt else np.ones(n)
 
     def _geometry(self, device: str) -> tuple[NDArray[np.float64], float]:
         """The camera centre of ``device`` (m; NaN: unknown) and its surface-correction

@@ -32,6 +32,10 @@ scale and ``N(ŝ, σ_k²)`` on each keypoint's around it,
 clipped to [0, ``MAX_SCALE``]: the table decides until the views disagree enough, then
 the person's own data do. ``σ_s = 0`` turns learning off (ŝ_k = 1).
 
+**In the aggregator.** Before association, detections are corrected by the site's scales
+(per keypoint, the median over the confirmed bodies that have learnt any), so they meet
+the bodies' predictions at the same depth; after association, by each body's own.
+
 **Outliers.** A keypoint whose detections are not within ``reach_m`` of their mean (a
 snap onto the background, a hidden joint read on its occluder) gives no sample in that
 tick; the caller passes detections already cleaned of gated keypoints.

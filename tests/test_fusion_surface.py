@@ -53,6 +53,15 @@ def views(
     return raw + g, g
 
 
+def still_person(
+    seed: int, n: int, d: int, s_true: float, noise_m: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """``views`` of n joints near the origin by d cameras, depth radius 5 cm."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-0.5, 0.5, (n, 3)) + UP
+    return views(x, cameras(d, rng), np.full(n, 0.05), np.full(n, s_true), noise_m, rng)
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10_000), st.integers(2, 5), st.integers(1, 6))
 def test_statistics_are_the_joint_least_squares_solution(seed: int, d: int, ticks: int) -> None:
@@ -125,10 +134,7 @@ def test_several_people_at_once_are_each_on_their_own() -> None:
 
 
 def test_statistics_account_for_the_scale_already_applied() -> None:
-    rng = np.random.default_rng(4)
-    radius = np.full(5, 0.05)
-    x = rng.uniform(-0.5, 0.5, (5, 3)) + UP
-    p, g = views(x, cameras(3, rng), radius, np.full(5, 1.4), 0.0, rng)
+    p, g = still_person(4, 5, 3, 1.4)
     once = one(surface_statistics(p, g, ones(p), np.ones((1, 5)), ZERO[:3], reach_m=1.0))
     moved = one(
         surface_statistics(p + 0.3 * g, g, ones(p), np.full((1, 5), 1.3), ZERO[:3], reach_m=1.0)
@@ -156,10 +162,7 @@ def test_one_viewpoint_teaches_nothing() -> None:
 
 
 def test_a_keypoint_with_a_far_detection_gives_no_sample() -> None:
-    rng = np.random.default_rng(6)
-    radius = np.full(4, 0.05)
-    x = rng.uniform(-0.5, 0.5, (4, 3)) + UP
-    p, g = views(x, cameras(3, rng), radius, np.full(4, 1.5), 0.01, rng)
+    p, g = still_person(6, 4, 3, 1.5, noise_m=0.01)
     p[1, 2] += [0.6, 0.0, 0.0]  # keypoint 2 of one detection on the wall behind
     p[0, 3] = np.nan  # keypoint 3 seen by two cameras only: still a sample
     num, den = one(surface_statistics(p, g, ones(p), np.ones((1, 4)), ZERO[:3], reach_m=0.25))
@@ -168,10 +171,7 @@ def test_a_keypoint_with_a_far_detection_gives_no_sample() -> None:
 
 
 def test_zero_prior_spread_turns_learning_off_and_growing_keeps_evidence() -> None:
-    rng = np.random.default_rng(7)
-    radius = np.full(3, 0.05)
-    x = rng.uniform(-0.5, 0.5, (3, 3)) + UP
-    p, g = views(x, cameras(4, rng), radius, np.full(3, 2.0), 0.0, rng)
+    p, g = still_person(7, 3, 4, 2.0)
     stats = one(surface_statistics(p, g, ones(p), np.ones((1, 3)), ZERO[:4], reach_m=1.0))
     off = SurfaceDepth(3, prior_sd=0.0)
     off.add(*stats)

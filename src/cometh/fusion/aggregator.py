@@ -605,7 +605,10 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         learnt = [tr.surface.scales for tr in self._tracks
                   if tr.surface is not None and tr.status is TrackStatus.CONFIRMED
                   and tr.surface.denominator_m2.any()]  # fmt: skip
-        return np.median(np.array(learnt), axis=0) if learnt else np.ones(n)
+        if not learnt:
+            return np.ones(n)
+        ranked, m = np.sort(np.array(learnt), axis=0), len(learnt) // 2  # np.median: ~0.15 ms
+        return ranked[m] if len(learnt) % 2 else 0.5 * (ranked[m - 1] + ranked[m])
 
     def _geometry(self, device: str) -> tuple[NDArray[np.float64], float]:
         """The camera centre of ``device`` (m; NaN: unknown) and its surface-correction

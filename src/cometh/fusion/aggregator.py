@@ -55,6 +55,7 @@ from cometh.fusion.kernels.limits import clip_to_limits
 from cometh.fusion.kernels.surface import surface_shift, surface_sums
 from cometh.fusion.life_cycle import LifeCycleSteps
 from cometh.fusion.merge import merge_detections
+from cometh.fusion.occlusion import occluder_segments, reveal_hidden
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.preprocess import Observations, preprocess_messages
 from cometh.fusion.snapshot import TickSnapshot
@@ -92,6 +93,8 @@ class AggregatorStats(IntakeStats):
         detections_dropped: detections with fewer than ``min_keypoints`` usable keypoints.
         keypoints_removed: keypoints removed as outliers (bone and gate tests).
         swaps_corrected: left/right swaps undone.
+        readings_unhidden: readings of keypoints the predicted bodies hide from their
+            camera moved from the occluder's depth to the body's (fusion.occlusion).
         bodies_created, bodies_deleted: life cycle.
         failed_fits: body fits without a solution (the body kept its prediction), new
             bodies included.
@@ -121,6 +124,7 @@ class AggregatorStats(IntakeStats):
     ids_exchanged: int = 0
     bodies_reidentified: int = 0
     bodies_handed_over: int = 0
+    readings_unhidden: int = 0
 
 
 class Aggregator(IdentitySteps, LifeCycleSteps):
@@ -246,6 +250,9 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
             self._radius_m = self.config.default_height_m * np.array(
                 [radius.get(n.split("@", 1)[0], 0.0) for n in self._names]
             )
+            # Capsules of the predicted bodies that can hide a keypoint from a camera (the
+            # rigid bones and the sides of the trunk, fusion.occlusion).
+            self._occluders = occluder_segments(self._names, self._bones)
             if hasattr(self, "_states"):  # observation times follow the new index space
                 self._states.add_keypoints(len(new))
                 for tr in self._tracks:  # and so do the calibrations and bone lengths
@@ -507,6 +514,11 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
                           applied - self._site_scales + 1.0, owner, np.empty_like(keypoints),
                           shifted)  # fmt: skip
             keypoints = shifted
+        hidden = None
+        if cfg.occlusion_margin_m > 0 and scale.any() and len(self._occluders[0]):
+            keypoints, hidden = self._unhide(keypoints, centres, scale > 0, order, owner, kin,
+                                             run < cfg.keypoint_gate_patience)  # fmt: skip
+            self.stats.readings_unhidden += int(hidden.sum())
         merged = merge_detections(
             keypoints, obs.weights[rows], owner, pred, confirmed, lengths,
             self._names, self._bones, cfg, run < cfg.keypoint_gate_patience,
@@ -581,9 +593,14 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         keep = [i for i, tr in enumerate(tracks) if tr.hits % 3 == 1 and order[i] not in ambiguous]
         if not keep:  # calibration samples every third fit: evenly over the stream
             return []
+        # A moved reading's depth is the prediction's: no evidence of the depth below the
+        # skin (its image-plane position still measures the proportions).
+        cleaned, gated = merged.cleaned_m, merged.gated_m
+        if hidden is not None and hidden.any():
+            cleaned = np.where(hidden[..., None], np.nan, cleaned)
         if applied is not None:  # the depth statistics of all kept bodies at once
             mine = np.isin(owner, keep)
-            seen_m = merged.cleaned_m[mine]  # swaps undone: their rays anew
+            seen_m = cleaned[mine]  # swaps undone: their rays anew
             row_of = np.searchsorted(keep, owner[mine])
             g, unit = np.empty_like(seen_m), np.ones((len(keep), len(self._names)))
             surface_shift(seen_m, centres[mine], scale[mine], self._radius_m, unit, row_of, g,
@@ -595,7 +612,33 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
                 surface = tracks[i].surface
                 if surface is not None and den[k].any():
                     surface.add(num[k], den[k])
-        return [(tracks[i], merged.gated_m[owner == i], centres[owner == i]) for i in keep]
+        return [(tracks[i], gated[owner == i], centres[owner == i]) for i in keep]
+
+    def _unhide(
+        self,
+        keypoints: NDArray[np.float64],
+        centres: NDArray[np.float64],
+        reads_depth: NDArray[np.bool_],
+        order: list[int],
+        owner: NDArray[np.intp],
+        kin: KinematicsBatch,
+        fresh: NDArray[np.bool_],
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """The tick's assigned detections with the readings of keypoints their body's
+        prediction hides from the camera moved to the predicted depth (fusion.occlusion),
+        and the mask of those moved. Only confirmed bodies hide or are un-hidden."""
+        tracks = self._tracks
+        confirmed = np.array([tr.status is TrackStatus.CONFIRMED for tr in tracks])
+        radius = np.array([
+            self._radius_m * (tr.body.height_m / self.config.default_height_m)
+            * (tr.surface.scales if tr.surface is not None else self._site_scales)
+            for tr in tracks
+        ])  # fmt: skip
+        body_of = np.asarray(order, dtype=np.int64)[owner]
+        usable = fresh[owner] & confirmed[body_of][:, None]
+        return reveal_hidden(keypoints, centres, reads_depth, body_of, usable, kin.positions_m,
+                             confirmed, self._occluders, radius,
+                             self.config.occlusion_margin_m)  # fmt: skip
 
     def _learnt_site_scales(self) -> NDArray[np.float64]:
         """(N,) the median over confirmed bodies of their learnt depth scales (1: none)."""

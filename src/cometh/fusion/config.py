@@ -86,6 +86,11 @@ class FusionConfig:
             (:mod:`cometh.fusion.surface`); 0: the table depths as they are.
         surface_keypoint_sd: the spread of a keypoint's scale around its body's.
         surface_noise_m: per-axis keypoint noise assumed by that estimate.
+        occlusion_margin_m: a reading of a keypoint that a confirmed body's predicted pose
+            hides from its camera (a device with a surface correction) and that lies more
+            than this in front of the predicted depth is the occluder's surface; it is
+            moved along its ray to the predicted depth (:mod:`cometh.fusion.occlusion`);
+            0 turns this off.
     Association (3.2):
         association_cost: the per-pair statistic of the keypoint distances between a
             detection and a body's predicted pose by which the Hungarian ranks the pairs
@@ -244,6 +249,7 @@ class FusionConfig:
     surface_prior_sd: float = 0.3
     surface_keypoint_sd: float = 0.15
     surface_noise_m: float = 0.04
+    occlusion_margin_m: float = 0.1
     association_cost: str = "quantile"
     association_quantile: float = 0.35
     gate_m: float = 0.6
@@ -312,7 +318,7 @@ class FusionConfig:
                 raise ConfigError(f"config field {name!r} must be a number, got {v!r}")
             zero_ok = ("min_confidence", "min_keypoints", "ik_prior", "calibration_prior_weight",
                        "surface_correction_scale", "close_gate_ratio", "surface_prior_sd",
-                       "surface_keypoint_sd")  # fmt: skip
+                       "surface_keypoint_sd", "occlusion_margin_m")  # fmt: skip
             if v < 0 or (v == 0 and name not in zero_ok):
                 raise ConfigError(f"config field {name!r} must be positive, got {v!r}")
         for f in fields(self):

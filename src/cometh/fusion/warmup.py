@@ -19,6 +19,7 @@ import numpy as np
 from cometh.fusion.config import FusionConfig
 from cometh.fusion.ik import _fit_loop
 from cometh.fusion.kernels.surface import surface_shift, surface_sums
+from cometh.fusion.occlusion import reveal_hidden
 from cometh.io import Detection, Message
 from cometh.layouts import get_layout
 from cometh.model import BodyModel
@@ -59,9 +60,14 @@ def warm_up(config: FusionConfig, template: BodyModel | None = None) -> None:
     _fit_loop([body], q0, lset, targets, np.ones((1, len(layout))), np.ones(1), kin, None,
               body.placements_m[None], "active-set", cfg.damping, cfg.ik_prior, cfg.gamma,
               cfg.velocity_limit_scale, 2, cfg.ik_tolerance_m, cfg.ik_model_stop)  # fmt: skip
-    # The depth-below-the-skin kernels, which the rig-less run above does not reach.
+    # The depth-below-the-skin and hidden-reading kernels, which the rig-less run above
+    # does not reach.
     n = len(layout)
     kp, ones = np.ones((2, n, 3)), np.ones((1, n))
     owner, out = np.zeros(2, dtype=np.int64), np.empty((2, n, 3))
     surface_shift(kp, np.zeros((2, 3)), np.ones(2), np.full(n, 0.05), ones, owner, out, out.copy())
     surface_sums(kp, out, np.ones((2, n)), ones, owner, 0.25, np.empty((1, n)), np.empty((1, n)))
+    seg = np.arange(min(n, 2), dtype=np.int64)
+    yes = np.ones((2, n), dtype=bool)
+    reveal_hidden(kp, np.zeros((2, 3)), yes[:, 0], owner, yes, kp[:1], yes[:1, 0],
+                  (seg, seg[::-1].copy()), ones * 0.05, 0.1)  # fmt: skip

@@ -12,6 +12,11 @@ Scenes (``panoptic`` error model, simulated with this checkout's simulator):
   "anthropometric"``);
 - ``model``: 3 people built from the body model itself (the simulator's former people).
 
+The ``h36m`` scenes are fused with the ``h36m`` keypoint convention in and out
+(:data:`KIND_CONFIG`: the clip's hip joints sit outside the model's, docs/model.md), as a
+user fusing an estimator trained on Human3.6M would; ``--joint-centres`` fuses them as
+joint centres, as before. ``--config`` overrides both.
+
 Each scene is fused by ``cometh.eval.compare.fuse_scene`` in a subprocess whose
 ``PYTHONPATH`` is ``--fuser-src`` (default: this checkout's ``src``), so the same scenes
 can be fused by an older commit (``git worktree add /tmp/base <commit>``, then
@@ -32,13 +37,14 @@ import os
 import subprocess
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cometh.eval.reference import average_of_views, read_labels
-from cometh.io import read_measurements, read_tracks
+from cometh.io import Message, read_measurements, read_tracks
 from cometh.sim import load_config, simulate
 from cometh.sim.bias import MatchedPairs, joint_errors, match_frames, proportion_errors
 
@@ -46,6 +52,12 @@ ROOT = Path(__file__).resolve().parents[1]
 H36M = ROOT.parent / "shared/data/motion/h36m_s9_directions.csv"
 UPPER = ("shoulder", "elbow", "wrist")
 LOWER = ("hip", "knee", "ankle")
+OUTLIER_EFFECTS = "bfng"
+"""Simulator keypoint effects (cometh.sim.detector.EFFECTS) that are outliers of depth or
+identity: background depth, flying pixel, snapped onto another person, ghost."""
+KIND_CONFIG: dict[str, dict[str, Any]] = {
+    "h36m": {"keypoint_convention": "h36m", "output_convention": "h36m"},
+}
 _FUSE = (
     "import sys, json\n"
     "from cometh.eval.compare import fuse_scene\n"
@@ -77,24 +89,45 @@ def fuse(scene: Path, out: Path, fuser_src: Path, config: dict[str, Any]) -> Non
                    check=True, env=env)  # fmt: skip
 
 
-def score(scene: Path, tracks: Path, skip_s: float) -> tuple[MatchedPairs, MatchedPairs]:
-    """Matched pairs of the fused tracks and of the average of views."""
+def without_outliers(messages: list[Message], labels_path: Path) -> list[Message]:
+    """``messages`` with the keypoints the simulator labels as depth or identity outliers
+    (effects :data:`OUTLIER_EFFECTS`) removed: an oracle's cleaning of the views."""
+    out = []
+    with open(labels_path, encoding="utf-8") as fh:
+        lines = [json.loads(line) for line in fh if line.strip()]
+    for m, lab in zip(messages, lines, strict=True):
+        dets = []
+        for det, eff in zip(m.detections, lab["effects"], strict=True):
+            bad = np.array([c in OUTLIER_EFFECTS for c in eff], dtype=bool)
+            dets.append(replace(det, keypoints_m=np.where(bad[:, None], np.nan, det.keypoints_m)))
+        out.append(replace(m, detections=dets))
+    return out
+
+
+def score(scene: Path, tracks: Path, skip_s: float) -> tuple[MatchedPairs, ...]:
+    """Matched pairs of the fused tracks, of the average of views and of the average of
+    the views without their labelled outliers."""
     truth = list(read_tracks(scene / "groundtruth.jsonl"))
+    ticks = [f.timestamp for f in truth]
     fused = list(read_tracks(tracks))
     messages = list(read_measurements(scene / "measurements.jsonl"))
-    views = average_of_views(messages, read_labels(scene / "labels.jsonl"),
-                             [f.timestamp for f in truth])  # fmt: skip
-    return (match_frames(fused, truth, skip_s=skip_s), match_frames(views, truth, skip_s=skip_s))
+    labels = read_labels(scene / "labels.jsonl")
+    views = average_of_views(messages, labels, ticks)
+    clean = average_of_views(without_outliers(messages, scene / "labels.jsonl"), labels, ticks)
+    return tuple(match_frames(x, truth, skip_s=skip_s) for x in (fused, views, clean))
 
 
-def summarise(fused: MatchedPairs, views: MatchedPairs) -> dict[str, Any]:
-    """Per joint type: MPJPE and bias of both; proportion errors of the fused bodies; the
-    two criteria."""
+def summarise(fused: MatchedPairs, views: MatchedPairs, clean: MatchedPairs) -> dict[str, Any]:
+    """Per joint type: MPJPE and bias of the three; proportion errors of the fused bodies;
+    the two criteria against the views, and against the views without outliers."""
     jf, jv = joint_errors(fused).by_joint_type(), joint_errors(views).by_joint_type()
+    jc = joint_errors(clean).by_joint_type()
     pf, pv = proportion_errors(fused), proportion_errors(views)
     joints = {
         j: {"cometh_mpjpe_m": jf[j][0], "views_mpjpe_m": jv[j][0],
-            "cometh_bias_m": jf[j][1].tolist(), "views_bias_m": jv[j][1].tolist()}
+            "clean_views_mpjpe_m": jc[j][0],
+            "cometh_bias_m": jf[j][1].tolist(), "views_bias_m": jv[j][1].tolist(),
+            "clean_views_bias_m": jc[j][1].tolist()}
         for j in jf
     }  # fmt: skip
     props = {
@@ -109,38 +142,41 @@ def summarise(fused: MatchedPairs, views: MatchedPairs) -> dict[str, Any]:
 
     gap_c = mean_of(jf, LOWER) - mean_of(jf, UPPER)
     gap_v = mean_of(jv, LOWER) - mean_of(jv, UPPER)
-    vertical = {j: (abs(jf[j][1][2]), abs(jv[j][1][2])) for j in jf}
+    gap_k = mean_of(jc, LOWER) - mean_of(jc, UPPER)
     return {
         "pairs": len(fused),
         "joints": joints,
         "proportions": props,
-        "lower_minus_upper_m": {"cometh": gap_c, "views": gap_v, "met": gap_c <= gap_v},
-        "vertical_bias_met": {j: bool(c <= v) for j, (c, v) in vertical.items()},
-    }
+        "lower_minus_upper_m": {"cometh": gap_c, "views": gap_v, "met": gap_c <= gap_v,
+                                "clean_views": gap_k, "met_clean": gap_c <= gap_k},
+        "vertical_bias_met": {j: bool(abs(jf[j][1][2]) <= abs(jv[j][1][2])) for j in jf},
+        "vertical_bias_met_clean": {j: bool(abs(jf[j][1][2]) <= abs(jc[j][1][2])) for j in jf},
+    }  # fmt: skip
 
 
 def print_summary(title: str, s: dict[str, Any]) -> None:
     print(f"\n{title} ({s['pairs']} matched person-frames)")
-    print("| joint | COMETH MPJPE cm | views MPJPE cm | COMETH bias fwd / out / up cm "
-          "| views bias fwd / out / up cm |")  # fmt: skip
+    print("| joint | MPJPE cm: COMETH / views / clean views | COMETH bias fwd / out / up cm "
+          "| views bias | clean views bias |")  # fmt: skip
     print("|---|---|---|---|---|")
     for j, r in s["joints"].items():
-        bc = " / ".join(f"{100 * v:+.1f}" for v in r["cometh_bias_m"])
-        bv = " / ".join(f"{100 * v:+.1f}" for v in r["views_bias_m"])
-        print(f"| {j} | {100 * r['cometh_mpjpe_m']:.2f} | {100 * r['views_mpjpe_m']:.2f} "
-              f"| {bc} | {bv} |")  # fmt: skip
+        bc, bv, bk = (" / ".join(f"{100 * v:+.1f}" for v in r[f"{w}_bias_m"])
+                      for w in ("cometh", "views", "clean_views"))  # fmt: skip
+        print(f"| {j} | {100 * r['cometh_mpjpe_m']:.2f} / {100 * r['views_mpjpe_m']:.2f} / "
+              f"{100 * r['clean_views_mpjpe_m']:.2f} | {bc} | {bv} | {bk} |")  # fmt: skip
     print("| length | truth cm | COMETH error cm | views error cm |")
     print("|---|---|---|---|")
     for n, r in s["proportions"].items():
         print(f"| {n} | {100 * r['truth_m']:.1f} | {100 * r['cometh_error_m']:+.1f} "
               f"| {100 * r['views_error_m']:+.1f} |")  # fmt: skip
     g = s["lower_minus_upper_m"]
-    bad = [j for j, ok in s["vertical_bias_met"].items() if not ok]
-    print(
-        f"lower - upper MPJPE: COMETH {100 * g['cometh']:+.2f} cm, views "
-        f"{100 * g['views']:+.2f} cm -> {'met' if g['met'] else 'NOT met'}; vertical "
-        f"bias within the views': {'met' if not bad else 'NOT met for ' + ', '.join(bad)}"
-    )
+    for ref, key, tag in (("views", "views", ""), ("clean views", "clean_views", "_clean")):
+        bad = [j for j, ok in s["vertical_bias_met" + tag].items() if not ok]
+        print(
+            f"against the {ref}: lower - upper MPJPE: COMETH {100 * g['cometh']:+.2f} cm, "
+            f"{ref} {100 * g[key]:+.2f} cm -> {'met' if g['met' + tag] else 'NOT met'}; "
+            f"vertical bias within theirs: {'met' if not bad else 'NOT met for ' + ', '.join(bad)}"
+        )
 
 
 def main() -> None:
@@ -152,11 +188,15 @@ def main() -> None:
     ap.add_argument("--skip-s", type=float, default=0.0, help="score from this time on")
     ap.add_argument("--fuser-src", type=Path, default=ROOT / "src")
     ap.add_argument("--config", default="{}", help="FusionConfig fields as a JSON object")
+    ap.add_argument("--joint-centres", action="store_true",
+                    help="fuse every kind as joint centres (no per-kind convention)")  # fmt: skip
     ap.add_argument("--scenes", type=Path, help="keep scenes here and reuse existing ones")
     ap.add_argument("--json", type=Path, help="write every figure to this file")
     args = ap.parse_args()
     config = json.loads(args.config)
-    results: dict[str, Any] = {"fuser_src": str(args.fuser_src), "config": config}
+    per_kind = {} if args.joint_centres else KIND_CONFIG
+    results: dict[str, Any] = {"fuser_src": str(args.fuser_src), "config": config,
+                               "kind_config": per_kind}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         base = args.scenes or Path(tmp)
         for kind in args.kinds:
@@ -164,19 +204,17 @@ def main() -> None:
                 print(f"\nskipping h36m: {H36M} not found (it is only in the workspace)")
                 continue
             for cams in args.cameras:
-                fused_parts, view_parts = [], []
+                parts: list[list[MatchedPairs]] = [[], [], []]
                 for seed in args.seeds:
                     scene = base / f"{kind}_{cams}cam_{args.seconds:g}s_seed{seed}"
                     if not (scene / "groundtruth.jsonl").exists():
                         over = scene_overrides(kind, cams, args.seconds)
                         simulate(load_config(None, "panoptic", over), seed, scene)
                     tracks = Path(tmp) / f"{scene.name}_tracks.jsonl"
-                    fuse(scene, tracks, args.fuser_src, config)
-                    f, v = score(scene, tracks, args.skip_s)
-                    fused_parts.append(f)
-                    view_parts.append(v)
-                s = summarise(MatchedPairs.concatenate(fused_parts),
-                              MatchedPairs.concatenate(view_parts))  # fmt: skip
+                    fuse(scene, tracks, args.fuser_src, {**per_kind.get(kind, {}), **config})
+                    for part, pairs in zip(parts, score(scene, tracks, args.skip_s), strict=True):
+                        part.append(pairs)
+                s = summarise(*(MatchedPairs.concatenate(p) for p in parts))
                 results[f"{kind}/{cams}"] = s
                 print_summary(f"{kind}, {cams} camera(s), seeds {args.seeds}, "
                               f"{args.seconds:g} s", s)  # fmt: skip

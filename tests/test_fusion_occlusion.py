@@ -15,6 +15,7 @@ from scipy.optimize import minimize_scalar
 from cometh.cli.fuse import run_fuse
 from cometh.eval import evaluate
 from cometh.fusion import Aggregator
+from cometh.fusion.kernels.occlusion import closest_approach
 from cometh.fusion.occlusion import occluder_segments, reveal_hidden, segment_distance
 from cometh.fusion.outliers import BoneSet
 from cometh.io import Frame, read_measurements, read_tracks
@@ -47,7 +48,12 @@ def test_segment_distance_against_a_minimisation(c: list[float]) -> None:
                            options={"xatol": 1e-10})  # fmt: skip
     ends = min(point_segment(p0, q0, q1), point_segment(p1, q0, q1))
     assert segment_distance(p0, p1, q0, q1) == pytest.approx(min(best.fun, ends), abs=1e-6)
-    assert segment_distance(p0, p1, q0, q1) == pytest.approx(segment_distance(q1, q0, p1, p0))
+    assert segment_distance(p0, p1, q0, q1) == pytest.approx(
+        segment_distance(q1, q0, p1, p0), abs=1e-6
+    )
+    d2, at = closest_approach(p0, p1, q0, q1)  # the closest point is where it says
+    assert 0.0 <= at <= 1.0
+    assert point_segment(p0 + at * (p1 - p0), q0, q1) == pytest.approx(np.sqrt(d2), abs=1e-6)
 
 
 def test_parallel_and_degenerate_segments() -> None:
@@ -108,12 +114,18 @@ def test_a_hidden_keypoint_read_on_its_occluder_goes_back_to_its_depth() -> None
 
 
 @pytest.mark.parametrize(
-    "case", ["not in front", "not hidden", "own segment", "no depth", "unusable", "off"]
-)
+    "case",
+    ["not in front", "before the occluder", "not hidden", "own segment", "no depth", "unusable",
+     "off"],
+)  # fmt: skip
 def test_readings_that_stay(case: str) -> None:
     pred, segs = scene(0.3)
     span = float(np.linalg.norm(pred[0, 3] - CAMERA))
-    x = read_at(pred, 3, span - (0.05 if case == "not in front" else 0.3))
+    # On the occluder's surface (0.3 m in front, radius 0.05), except: 5 cm in front of
+    # the prediction; 0.2 m in front of the occluder's surface (something nearer still,
+    # such as the keypoint itself come forward).
+    ahead = {"not in front": 0.05, "before the occluder": 0.55}.get(case, 0.3)
+    x = read_at(pred, 3, span - ahead)
     kwargs: dict[str, float | bool] = {}
     if case == "not hidden":  # the right side beside the left one, not behind it
         pred = pred.copy()

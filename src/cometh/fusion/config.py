@@ -87,10 +87,10 @@ class FusionConfig:
         surface_keypoint_sd: the spread of a keypoint's scale around its body's.
         surface_noise_m: per-axis keypoint noise assumed by that estimate.
         occlusion_margin_m: a reading of a keypoint that a confirmed body's predicted pose
-            hides from its camera (a device with a surface correction) and that lies more
-            than this in front of the predicted depth is the occluder's surface; it is
-            moved along its ray to the predicted depth (:mod:`cometh.fusion.occlusion`);
-            0 turns this off.
+            hides from its camera (a device with a surface correction), more than this in
+            front of the predicted depth and not more than this in front of the occluder,
+            is the occluder's surface; it is moved along its ray to the predicted depth
+            (:mod:`cometh.fusion.occlusion`); 0 turns this off.
     Association (3.2):
         association_cost: the per-pair statistic of the keypoint distances between a
             detection and a body's predicted pose by which the Hungarian ranks the pairs

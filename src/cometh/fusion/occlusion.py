@@ -22,11 +22,21 @@ radius): any segment of another body, or one of its own body's that does not end
 
 A hidden keypoint's reading ``x`` whose depth ``‖x − c‖`` along its own ray
 ``u = (x − c)/‖x − c‖`` is more than ``margin`` in front of the predicted one,
-``u·(p − c)``, is taken for the occluder's surface: it keeps its ray (the 2D position)
-and is moved along it to the predicted depth, ``x' = c + u (u·(p − c))``. A reading at
-or behind the predicted depth is kept (it can only be the joint itself, or an outlier
-the later tests handle), and so is every reading of a keypoint the prediction does not
-hide — a limb that really moved toward the camera is not held back.
+``u·(p − c)``, and no more than ``margin`` in front of where the sight line enters the
+nearest capsule that hides it, is taken for the occluder's surface: it keeps its ray (the
+2D position) and is moved along it to the predicted depth, ``x' = c + u (u·(p − c))``.
+Kept as they are:
+
+- a reading at or behind the predicted depth (it can only be the joint itself, or an
+  outlier the later tests handle);
+- a reading well in front of the occluder (something nearer still, such as the keypoint
+  itself come forward of the body: the prediction was wrong, and the reading corrects it);
+- every reading of a keypoint the prediction does not hide, so a limb that really moved
+  toward the camera is not held back.
+
+For a capsule of radius ρ whose axis passes at distance δ from the sight line, closest
+at depth λ along it, the entry depth is taken as ``λ − √(ρ² − δ²)`` (exact for an axis
+across the line).
 """
 
 from __future__ import annotations

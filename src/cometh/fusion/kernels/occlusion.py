@@ -9,7 +9,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["segment_distance_sq", "unhide_readings"]
+__all__ = ["closest_approach", "segment_distance_sq", "unhide_readings"]
 
 
 @numba.njit(cache=True)
@@ -17,7 +17,17 @@ def segment_distance_sq(
     p0: NDArray[np.float64], p1: NDArray[np.float64], q0: NDArray[np.float64],
     q1: NDArray[np.float64],
 ) -> float:  # fmt: skip
-    """Squared distance (m²) between the segments [p0, p1] and [q0, q1] (each (3,)).
+    """Squared distance (m²) between the segments [p0, p1] and [q0, q1] (each (3,))."""
+    return closest_approach(p0, p1, q0, q1)[0]
+
+
+@numba.njit(cache=True)
+def closest_approach(
+    p0: NDArray[np.float64], p1: NDArray[np.float64], q0: NDArray[np.float64],
+    q1: NDArray[np.float64],
+) -> tuple[float, float]:  # fmt: skip
+    """Squared distance (m²) between the segments [p0, p1] and [q0, q1] (each (3,)), and
+    the parameter s ∈ [0, 1] of the closest point ``p0 + s (p1 − p0)``.
 
     The closest points ``p0 + s d₁`` and ``q0 + t d₂`` minimise
     ``‖r + s d₁ − t d₂‖²`` (``r = p0 − q0``) over ``s, t ∈ [0, 1]``: the unconstrained
@@ -52,7 +62,7 @@ def segment_distance_sq(
     x0 = r0 + s * d10 - t * d20
     x1 = r1 + s * d11 - t * d21
     x2 = r2 + s * d12 - t * d22
-    return x0 * x0 + x1 * x1 + x2 * x2
+    return x0 * x0 + x1 * x1 + x2 * x2, s
 
 
 @numba.njit(cache=True)
@@ -75,8 +85,13 @@ def unhide_readings(
     """A keypoint is hidden when the sight line from its camera to the predicted keypoint,
     stopped ``radius`` short of it, passes through a capsule of a body (its own body's
     except the segments that end at it); a hidden keypoint's reading that lies more than
-    ``margin_m`` in front of the predicted depth along its own ray is the occluder's
-    surface, and is moved along that ray to the predicted depth."""
+    ``margin_m`` in front of the predicted depth along its own ray, and no more than
+    ``margin_m`` in front of where the sight line enters the nearest such capsule, is the
+    occluder's surface, and is moved along that ray to the predicted depth.
+
+    The entry depth of a capsule of radius ρ whose axis passes at distance δ from the
+    sight line, closest at depth λ along it, is taken as ``λ − √(ρ² − δ²)`` (exact for an
+    axis across the line)."""
     n_r, n_k = keypoints_m.shape[0], keypoints_m.shape[1]
     n_t, n_s = predicted_m.shape[0], seg_a.shape[0]
     s0 = np.empty(3)
@@ -105,21 +120,20 @@ def unhide_readings(
                 continue
             s0[0], s0[1], s0[2] = c[0], c[1], c[2]
             s1[0], s1[1], s1[2] = c[0] + reach * v0, c[1] + reach * v1, c[2] + reach * v2
-            hidden = False
+            length = reach * span
+            entry = np.inf  # where the sight line enters the nearest capsule (m from c)
             for o in range(n_t):
-                if not occludes[o] or hidden:
+                if not occludes[o]:
                     continue
                 for s in range(n_s):
                     i, j = seg_a[s], seg_b[s]
                     if o == b and (i == k or j == k):
                         continue
                     rho = seg_radius_m[o, s]
-                    qa, qb = predicted_m[o, i], predicted_m[o, j]
-                    d2 = segment_distance_sq(s0, s1, qa, qb)
+                    d2, at = closest_approach(s0, s1, predicted_m[o, i], predicted_m[o, j])
                     if d2 < rho * rho:  # NaN ends compare False: no capsule
-                        hidden = True
-                        break
-            if hidden:
+                        entry = min(entry, at * length - np.sqrt(rho * rho - d2))
+            if depth >= entry - margin_m:  # never with no capsule (entry = inf)
                 f = ahead / depth
                 out_m[r, k, 0] = c[0] + f * w0
                 out_m[r, k, 1] = c[1] + f * w1

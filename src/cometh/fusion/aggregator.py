@@ -629,11 +629,10 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         and the mask of those moved. Only confirmed bodies hide or are un-hidden."""
         tracks = self._tracks
         confirmed = np.array([tr.status is TrackStatus.CONFIRMED for tr in tracks])
-        radius = np.array([
-            self._radius_m * (tr.body.height_m / self.config.default_height_m)
-            * (tr.surface.scales if tr.surface is not None else self._site_scales)
-            for tr in tracks
-        ])  # fmt: skip
+        site = self._site_scales
+        scales = np.array([site if tr.surface is None else tr.surface.scales for tr in tracks])
+        height = np.array([tr.body.height_m for tr in tracks]) / self.config.default_height_m
+        radius = self._radius_m * height[:, None] * scales
         body_of = np.asarray(order, dtype=np.int64)[owner]
         usable = fresh[owner] & confirmed[body_of][:, None]
         return reveal_hidden(keypoints, centres, reads_depth, body_of, usable, kin.positions_m,

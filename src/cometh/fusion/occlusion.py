@@ -109,15 +109,13 @@ def reveal_hidden(
         margin_m: how far in front of the predicted depth a reading must be.
     """
     a, b = segments
-    rad = np.ascontiguousarray(radius_m, dtype=float)
-    seg_radius = np.maximum(rad[:, a], rad[:, b]) if len(a) else np.zeros((rad.shape[0], 0))
     x = np.ascontiguousarray(keypoints_m, dtype=float)
     out = np.empty_like(x)
-    moved = np.zeros(x.shape[:2], dtype=bool)
+    moved = np.empty(x.shape[:2], dtype=bool)
     unhide_readings(
         x, np.ascontiguousarray(centres_m, dtype=float), np.ascontiguousarray(reads_depth),
         np.ascontiguousarray(body_of, dtype=np.int64), np.ascontiguousarray(usable),
         np.ascontiguousarray(predicted_m, dtype=float), np.ascontiguousarray(occludes), a, b,
-        np.ascontiguousarray(seg_radius), rad, float(margin_m), out, moved,
+        np.ascontiguousarray(radius_m, dtype=float), float(margin_m), out, moved,
     )  # fmt: skip
     return out, moved

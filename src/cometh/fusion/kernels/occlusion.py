@@ -76,7 +76,6 @@ def unhide_readings(
     occludes: NDArray[np.bool_],  # (T,) which bodies are occluders
     seg_a: NDArray[np.int64],  # (S,) segment ends (keypoint indices)
     seg_b: NDArray[np.int64],
-    seg_radius_m: NDArray[np.float64],  # (T, S) capsule radii
     radius_m: NDArray[np.float64],  # (T, N) depth of each keypoint below the skin
     margin_m: float,
     out_m: NDArray[np.float64],  # out (R, N, 3): the readings, hidden ones moved
@@ -91,11 +90,41 @@ def unhide_readings(
 
     The entry depth of a capsule of radius ρ whose axis passes at distance δ from the
     sight line, closest at depth λ along it, is taken as ``λ − √(ρ² − δ²)`` (exact for an
-    axis across the line)."""
+    axis across the line). A capsule's radius is the larger of its ends'; a body whose
+    bounding sphere the sight line misses is not tested further."""
     n_r, n_k = keypoints_m.shape[0], keypoints_m.shape[1]
     n_t, n_s = predicted_m.shape[0], seg_a.shape[0]
     s0 = np.empty(3)
     s1 = np.empty(3)
+    seg_radius = np.empty((n_t, n_s))
+    centre = np.zeros((n_t, 3))
+    bound = np.full(n_t, -1.0)  # bounding-sphere radius (m); < 0: no occluder
+    for o in range(n_t):
+        for s in range(n_s):
+            seg_radius[o, s] = max(radius_m[o, seg_a[s]], radius_m[o, seg_b[s]])
+        if not occludes[o]:
+            continue
+        count = 0
+        for k in range(n_k):
+            p = predicted_m[o, k]
+            if np.isfinite(p[0]) and np.isfinite(p[1]) and np.isfinite(p[2]):
+                centre[o] += p
+                count += 1
+        if count == 0:
+            continue
+        centre[o] /= count
+        far = 0.0
+        for k in range(n_k):
+            p = predicted_m[o, k]
+            d = np.sqrt((p[0] - centre[o, 0]) ** 2 + (p[1] - centre[o, 1]) ** 2
+                        + (p[2] - centre[o, 2]) ** 2)  # fmt: skip
+            if d > far:  # NaN compares False
+                far = d
+        widest = 0.0
+        for s in range(n_s):
+            if seg_radius[o, s] > widest:
+                widest = seg_radius[o, s]
+        bound[o] = far + widest
     for r in range(n_r):
         c = centres_m[r]
         b = body_of[r]
@@ -123,13 +152,20 @@ def unhide_readings(
             length = reach * span
             entry = np.inf  # where the sight line enters the nearest capsule (m from c)
             for o in range(n_t):
-                if not occludes[o]:
+                if bound[o] < 0.0:
+                    continue
+                # the sight line's distance to the body's centre, against its sphere
+                e0, e1, e2 = s1[0] - s0[0], s1[1] - s0[1], s1[2] - s0[2]
+                f0, f1, f2 = centre[o, 0] - s0[0], centre[o, 1] - s0[1], centre[o, 2] - s0[2]
+                lam = min(max((f0 * e0 + f1 * e1 + f2 * e2) / (length * length), 0.0), 1.0)
+                g0, g1, g2 = f0 - lam * e0, f1 - lam * e1, f2 - lam * e2
+                if g0 * g0 + g1 * g1 + g2 * g2 > bound[o] * bound[o]:
                     continue
                 for s in range(n_s):
                     i, j = seg_a[s], seg_b[s]
                     if o == b and (i == k or j == k):
                         continue
-                    rho = seg_radius_m[o, s]
+                    rho = seg_radius[o, s]
                     d2, at = closest_approach(s0, s1, predicted_m[o, i], predicted_m[o, j])
                     if d2 < rho * rho:  # NaN ends compare False: no capsule
                         entry = min(entry, at * length - np.sqrt(rho * rho - d2))

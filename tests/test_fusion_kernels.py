@@ -21,7 +21,7 @@ from cometh.fusion.kernels import (
     quantile_cost,
     step_box,
 )
-from cometh.fusion.merge import merge_detections
+from cometh.fusion.merge import merge_detections, undo_swaps
 from cometh.fusion.outliers import BoneSet, remove_outliers_batch
 from cometh.fusion.preprocess import preprocess_messages
 from cometh.fusion.qp import build_qp_batch, step_bounds_batch
@@ -144,6 +144,15 @@ def test_clean_rows_matches_swaps_then_outliers(seed: int) -> None:
         mean = np.where(ok[:, :, None], rows, 0).sum(axis=0) / np.maximum(n, 1)[:, None]
         np.testing.assert_allclose(merged.weights[b], n, atol=0)
         np.testing.assert_allclose(merged.targets_m[b][n > 0], mean[n > 0], atol=1e-12)
+    # The swap step alone, then the merge without it: the same as the merge with it.
+    unswapped, count = undo_swaps(x, owner, pred, confirmed, NAMES, cfg)
+    np.testing.assert_array_equal(unswapped, ref)  # correct_swaps on the confirmed rows
+    assert count == merged.swaps
+    after = merge_detections(unswapped, np.ones(x.shape[:2]), owner, pred, confirmed, lengths,
+                             NAMES, bones, cfg, swaps_undone=True)  # fmt: skip
+    assert after.swaps == 0
+    for field in ("targets_m", "weights", "cleaned_m", "gated_m"):
+        np.testing.assert_array_equal(getattr(after, field), getattr(merged, field))
 
 
 @pytest.mark.parametrize("seed", range(4))

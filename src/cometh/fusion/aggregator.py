@@ -54,7 +54,7 @@ from cometh.fusion.kernels import (
 from cometh.fusion.kernels.limits import clip_to_limits
 from cometh.fusion.kernels.surface import surface_shift, surface_sums
 from cometh.fusion.life_cycle import LifeCycleSteps
-from cometh.fusion.merge import merge_detections
+from cometh.fusion.merge import merge_detections, undo_swaps
 from cometh.fusion.occlusion import occluder_segments, reveal_hidden
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.preprocess import Observations, preprocess_messages
@@ -514,14 +514,18 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
                           applied - self._site_scales + 1.0, owner, np.empty_like(keypoints),
                           shifted)  # fmt: skip
             keypoints = shifted
-        hidden = None
+        fresh = run < cfg.keypoint_gate_patience
+        hidden, unswapped = None, 0
         if cfg.occlusion_margin_m > 0 and scale.any() and len(self._occluders[0]):
+            # Each keypoint against its own prediction: the swaps undone first.
+            keypoints, unswapped = undo_swaps(keypoints, owner, pred, confirmed, self._names,
+                                              cfg, fresh)  # fmt: skip
             keypoints, hidden = self._unhide(keypoints, centres, scale > 0, order, owner, kin,
-                                             run < cfg.keypoint_gate_patience)  # fmt: skip
+                                             fresh)  # fmt: skip
             self.stats.readings_unhidden += int(hidden.sum())
         merged = merge_detections(
             keypoints, obs.weights[rows], owner, pred, confirmed, lengths,
-            self._names, self._bones, cfg, run < cfg.keypoint_gate_patience,
+            self._names, self._bones, cfg, fresh, swaps_undone=hidden is not None,
         )  # fmt: skip
         detected = np.zeros(run.shape, dtype=bool)
         np.logical_or.at(detected, owner, np.isfinite(obs.keypoints_m[rows]).all(axis=2))
@@ -564,7 +568,7 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
             )  # fmt: skip  # kalman.update of q_fit ⊖ q, then q ← clip(q ⊕ x₀)
             st.q, st.kf_x, st.kf_P, st.active = q, kx, kP, active
             st.observed_s[fitted] = np.where(seen[good], t, st.observed_s[fitted])
-        self.stats.swaps_corrected += merged.swaps
+        self.stats.swaps_corrected += merged.swaps + unswapped
         self.stats.keypoints_removed += merged.removed
         self.stats.detections_used += len(rows)
         # Bone lengths of the fused detections: identity evidence (none when ambiguous).

@@ -26,7 +26,7 @@ from cometh.fusion.kernels import clean_rows, merge_rows
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.swap import swap_matrix
 
-__all__ = ["MergedTargets", "merge_detections"]
+__all__ = ["MergedTargets", "merge_detections", "undo_swaps"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,42 @@ class MergedTargets:
     removed: int
 
 
+def _row_predictions(
+    predicted_m: NDArray[np.floating], owner: NDArray[np.intp], fresh: NDArray[np.bool_] | None
+) -> NDArray[np.float64]:
+    """(R, N, 3) each detection's body's prediction, NaN where not ``fresh``."""
+    pred = np.asarray(predicted_m, dtype=float)[owner]
+    if fresh is not None:
+        pred = np.where(np.asarray(fresh, dtype=bool)[owner][..., None], pred, np.nan)
+    return np.ascontiguousarray(pred)
+
+
+def undo_swaps(
+    keypoints_m: NDArray[np.floating],
+    owner: NDArray[np.intp],
+    predicted_m: NDArray[np.floating],
+    confirmed: NDArray[np.bool_],
+    names: tuple[str, ...],
+    config: FusionConfig,
+    fresh: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.float64], int]:
+    """The swap step of :func:`merge_detections` alone: (R, N, 3) the detections with
+    their left/right swaps against their body's prediction undone (confirmed bodies), and
+    how many were. For a step that needs each keypoint's own prediction before the
+    cleaning (fusion.occlusion); then merge with ``swaps_undone=True``."""
+    x = np.array(keypoints_m, dtype=float)
+    n_r, n_k = x.shape[0], x.shape[1]
+    swapped = np.empty(n_r, dtype=np.int64)
+    none = np.zeros(0, dtype=np.int64)
+    clean_rows(
+        x, _row_predictions(predicted_m, owner, fresh),
+        np.ascontiguousarray(np.asarray(confirmed, dtype=bool)[owner]), swap_matrix(names),
+        config.swap_margin, np.inf, none, none, np.zeros((n_r, 0)), 0.0, 0.0,
+        np.empty((n_r, n_k), dtype=bool), swapped, np.empty_like(x),
+    )  # fmt: skip
+    return x, int((swapped >= 0).sum())
+
+
 def merge_detections(
     keypoints_m: NDArray[np.floating],
     weights: NDArray[np.floating],
@@ -62,6 +98,7 @@ def merge_detections(
     bones: BoneSet,
     config: FusionConfig,
     fresh: NDArray[np.bool_] | None = None,
+    swaps_undone: bool = False,
 ) -> MergedTargets:
     """Clean the detections and merge them per body.
 
@@ -75,23 +112,22 @@ def merge_detections(
             and the prediction gate use only those (a keypoint unseen for a while has no
             reliable prediction, and gating on it would lock a wrong one in). ``None``:
             all.
+        swaps_undone: the swaps were undone already (:func:`undo_swaps`): none is tested.
     """
     cfg = config
     x = np.array(keypoints_m, dtype=float)
     w = np.asarray(weights, dtype=float)
     n_b, n_r = predicted_m.shape[0], x.shape[0]
-    pred = np.asarray(predicted_m, dtype=float)[owner]
-    if fresh is not None:
-        pred = np.where(np.asarray(fresh, dtype=bool)[owner][..., None], pred, np.nan)
-    pred = np.ascontiguousarray(pred)
+    pred = _row_predictions(predicted_m, owner, fresh)
     conf = np.ascontiguousarray(np.asarray(confirmed, dtype=bool)[owner])
     perm_rows = swap_matrix(names)
     lengths = np.ascontiguousarray(np.asarray(bone_lengths_m, dtype=float)[owner])
     removed = np.zeros(x.shape[:2], dtype=bool)
     swapped = np.zeros(n_r, dtype=np.int64)
     gated = np.empty_like(x)
+    margin = 0.0 if swaps_undone else cfg.swap_margin  # 0: no swap is ever clearly better
     clean_rows(
-        x, pred, conf, perm_rows, cfg.swap_margin, cfg.keypoint_gate_m, bones.a, bones.b,
+        x, pred, conf, perm_rows, margin, cfg.keypoint_gate_m, bones.a, bones.b,
         lengths, cfg.bone_tolerance, cfg.bone_tolerance_m, removed, swapped, gated,
     )  # fmt: skip
     targets = np.zeros((n_b, x.shape[1], 3))

@@ -25,7 +25,7 @@ from cometh.fusion.merge import merge_detections, undo_swaps
 from cometh.fusion.outliers import BoneSet, remove_outliers_batch
 from cometh.fusion.preprocess import preprocess_messages
 from cometh.fusion.qp import build_qp_batch, step_bounds_batch
-from cometh.fusion.swap import correct_swaps, swap_permutations
+from cometh.fusion.swap import correct_swaps, swap_matrix, swap_permutations
 from cometh.io import Detection, Device, Message
 from cometh.layouts import get_layout
 from cometh.model import BodyModel
@@ -145,9 +145,12 @@ def test_clean_rows_matches_swaps_then_outliers(seed: int) -> None:
         np.testing.assert_allclose(merged.weights[b], n, atol=0)
         np.testing.assert_allclose(merged.targets_m[b][n > 0], mean[n > 0], atol=1e-12)
     # The swap step alone, then the merge without it: the same as the merge with it.
-    unswapped, count = undo_swaps(x, owner, pred, confirmed, NAMES, cfg)
+    unswapped, swap = undo_swaps(x, owner, pred, confirmed, NAMES, cfg)
     np.testing.assert_array_equal(unswapped, ref)  # correct_swaps on the confirmed rows
-    assert count == merged.swaps
+    assert int((swap >= 0).sum()) == merged.swaps
+    matrix = swap_matrix(NAMES)
+    for r in np.flatnonzero(swap >= 0):  # the permutation it names is the one applied
+        np.testing.assert_array_equal(unswapped[r], x[r][matrix[swap[r]]])
     after = merge_detections(unswapped, np.ones(x.shape[:2]), owner, pred, confirmed, lengths,
                              NAMES, bones, cfg, swaps_undone=True)  # fmt: skip
     assert after.swaps == 0

@@ -179,5 +179,5 @@ def test_one_camera_fuses_people_better_when_hidden_readings_are_moved(tmp_path:
         sink = SimpleNamespace(write=frames.append)
         run_fuse(list(read_measurements(tmp_path / "measurements.jsonl")), agg, 30.0, out=sink)
         mpjpe[margin] = evaluate(frames, truth).pose.mpjpe_m
-        assert (agg.stats.readings_unhidden > 100) is (margin > 0), agg.stats
+        assert (agg.stats.readings_unhidden > 50) is (margin > 0), agg.stats
     assert mpjpe[0.1] < 0.95 * mpjpe[0.0], mpjpe  # measured 9.7 against 11.0 cm

@@ -59,7 +59,7 @@ from cometh.fusion.occlusion import occluder_segments, reveal_hidden
 from cometh.fusion.outliers import BoneSet
 from cometh.fusion.preprocess import Observations, preprocess_messages
 from cometh.fusion.snapshot import TickSnapshot
-from cometh.fusion.swap import swap_permutations
+from cometh.fusion.swap import swap_matrix, swap_permutations
 from cometh.fusion.track import BodyStates, Track, TrackStatus
 from cometh.fusion.warmup import warm_up
 from cometh.io import Body, Frame, Message, Rig, coerce_rig
@@ -517,11 +517,19 @@ class Aggregator(IdentitySteps, LifeCycleSteps):
         fresh = run < cfg.keypoint_gate_patience
         hidden, unswapped = None, 0
         if cfg.occlusion_margin_m > 0 and scale.any() and len(self._occluders[0]):
-            # Each keypoint against its own prediction: the swaps undone first.
-            keypoints, unswapped = undo_swaps(keypoints, owner, pred, confirmed, self._names,
-                                              cfg, fresh)  # fmt: skip
-            keypoints, hidden = self._unhide(keypoints, centres, scale > 0, order, owner, kin,
-                                             fresh)  # fmt: skip
+            # The swap test on the readings moved out of their occluders; a swapped row's
+            # readings are then moved again, each against its own keypoint's prediction.
+            args = (centres, scale > 0, order, owner, kin, fresh)
+            moved, hidden = self._unhide(keypoints, *args)
+            moved, swap = undo_swaps(moved, owner, pred, confirmed, self._names, cfg, fresh)
+            again = np.flatnonzero(swap >= 0)
+            if again.size:
+                perm = swap_matrix(self._names)[swap[again]]  # (S, N) of each swapped row
+                raw = keypoints.copy()
+                raw[again] = np.take_along_axis(keypoints[again], perm[..., None], axis=1)
+                redo, hid = self._unhide(raw, *args)
+                moved[again], hidden[again] = redo[again], hid[again]
+            keypoints, unswapped = moved, int(again.size)
             self.stats.readings_unhidden += int(hidden.sum())
         merged = merge_detections(
             keypoints, obs.weights[rows], owner, pred, confirmed, lengths,

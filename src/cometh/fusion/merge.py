@@ -69,11 +69,12 @@ def undo_swaps(
     names: tuple[str, ...],
     config: FusionConfig,
     fresh: NDArray[np.bool_] | None = None,
-) -> tuple[NDArray[np.float64], int]:
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """The swap step of :func:`merge_detections` alone: (R, N, 3) the detections with
     their left/right swaps against their body's prediction undone (confirmed bodies), and
-    how many were. For a step that needs each keypoint's own prediction before the
-    cleaning (fusion.occlusion); then merge with ``swaps_undone=True``."""
+    (R,) the row of :func:`~cometh.fusion.swap.swap_matrix` applied to each (−1: none).
+    For a step that needs each keypoint's own prediction before the cleaning
+    (fusion.occlusion); then merge with ``swaps_undone=True``."""
     x = np.array(keypoints_m, dtype=float)
     n_r, n_k = x.shape[0], x.shape[1]
     swapped = np.empty(n_r, dtype=np.int64)
@@ -84,7 +85,7 @@ def undo_swaps(
         config.swap_margin, np.inf, none, none, np.zeros((n_r, 0)), 0.0, 0.0,
         np.empty((n_r, n_k), dtype=bool), swapped, np.empty_like(x),
     )  # fmt: skip
-    return x, int((swapped >= 0).sum())
+    return x, swapped
 
 
 def merge_detections(
@@ -125,9 +126,10 @@ def merge_detections(
     removed = np.zeros(x.shape[:2], dtype=bool)
     swapped = np.zeros(n_r, dtype=np.int64)
     gated = np.empty_like(x)
-    margin = 0.0 if swaps_undone else cfg.swap_margin  # 0: no swap is ever clearly better
+    if swaps_undone:  # no permutation to test
+        perm_rows = np.zeros((0, x.shape[1]), dtype=np.int64)
     clean_rows(
-        x, pred, conf, perm_rows, margin, cfg.keypoint_gate_m, bones.a, bones.b,
+        x, pred, conf, perm_rows, cfg.swap_margin, cfg.keypoint_gate_m, bones.a, bones.b,
         lengths, cfg.bone_tolerance, cfg.bone_tolerance_m, removed, swapped, gated,
     )  # fmt: skip
     targets = np.zeros((n_b, x.shape[1], 3))
